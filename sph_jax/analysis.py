@@ -1,0 +1,176 @@
+"""Post-processing of cavity runs: centrelines, streamfunction, vortex centre, errors.
+
+Field values at arbitrary points come from Shepard-normalised SPH interpolation
+(Shepard 1968; Randles & Libersky 1996 eq. 2.3):
+
+    f(x) = sum_j V_j f_j W(x - x_j, h) / sum_j V_j W(x - x_j, h),   V_j = m_j / rho_j.
+
+Wall particles take part with their mirrored no-slip velocity 2 v_w - <v_f>
+(Adami et al. 2012 eq. 23), the same extension of the velocity field the
+viscous term sees, so profiles stay right up to the walls. Everything here is a
+jnp function of the state and ``params.h``: differentiable.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .core import Params, Scene, State
+from .kernels import get_kernel
+from .neighbours import displacement
+from .step import wall_velocity
+
+__all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfunction",
+           "vortex_centre", "profile_errors", "analyse_cavity", "velocity_grid"]
+
+
+def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
+    """``(N, dim)`` velocities: fluid as is, walls 2 v_prescribed - Shepard mean of fluid."""
+    kern = get_kernel(scene.kernel)
+    nf = scene.n_fluid
+    if scene.n == nf:
+        return state.v
+    xw, xf = state.x[nf:], state.x[:nf]
+    w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)
+    tot = w.sum(1)
+    has = tot > 0
+    mean = (w @ state.v[:nf]) / jnp.where(has, tot, 1.0)[:, None]
+    vw = wall_velocity(scene, state.kind[nf:], params)
+    return jnp.concatenate([state.v[:nf], jnp.where(has[:, None], 2 * vw - mean, vw)])
+
+
+def _dist(scene, a, b):
+    d = displacement(scene, a, b)
+    r2 = jnp.sum(d * d, -1)
+    ok = r2 > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
+
+
+def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls: bool = True):
+    """Shepard-interpolated velocity at ``points`` ``(M, dim)`` -> ``(M, dim)``."""
+    kern = get_kernel(scene.kernel)
+    points = jnp.asarray(points, state.x.dtype)
+    v = mirrored_wall_velocity(scene, state, params) if walls else state.v
+    n = scene.n if walls else scene.n_fluid
+    vol = state.m[:n] / state.rho[:n]
+    w = kern.w(_dist(scene, points[:, None], state.x[None, :n]), params.h, scene.dim) * vol
+    return (w @ v[:n]) / jnp.maximum(w.sum(1), 1e-30)[:, None]
+
+
+def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
+    """u(y) on x = L/2 and v(x) on y = L/2, averaged over ``states`` (list or one state).
+
+    Returns ``(u, v)`` numpy arrays in units of the state, at the given positions
+    (in units of ``length``).
+    """
+    states = states if isinstance(states, (list, tuple)) else [states]
+    yp = np.asarray(y_points) * length
+    xp = np.asarray(x_points) * length
+    pu = np.stack([np.full_like(yp, 0.5 * length), yp], 1)
+    pv = np.stack([xp, np.full_like(xp, 0.5 * length)], 1)
+    f = jax.jit(lambda s, p: sample_velocity(scene, s, params, p))
+    pts = jnp.asarray(np.concatenate([pu, pv]))
+    acc = np.zeros((len(pts), 2))
+    for s in states:
+        acc += np.asarray(f(s, pts))
+    acc /= len(states)
+    return acc[: len(yp), 0], acc[len(yp):, 1]
+
+
+def velocity_grid(scene, states, params, n_grid=101, *, length=1.0):
+    """Time-averaged (u, v) on an ``n_grid x n_grid`` node grid over [0, L]^2."""
+    states = states if isinstance(states, (list, tuple)) else [states]
+    g = np.linspace(0.0, length, n_grid)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    pts = jnp.asarray(np.stack([xx.ravel(), yy.ravel()], 1))
+    f = jax.jit(lambda s, p: sample_velocity(scene, s, params, p))
+    acc = np.zeros((len(pts), 2))
+    for s in states:
+        for k in range(0, len(pts), 4096):
+            acc[k:k + 4096] += np.asarray(f(s, pts[k:k + 4096]))
+    acc /= len(states)
+    return g, acc[:, 0].reshape(xx.shape), acc[:, 1].reshape(xx.shape)
+
+
+def streamfunction(g, u, v):
+    """psi on the node grid ``g`` from u = dpsi/dy, v = -dpsi/dx, psi = 0 on the walls.
+
+    Integrates u upward from the bottom wall and -v rightward from the left wall
+    (trapezoidal rule) and averages the two estimates. ``u``, ``v``: ``(nx, ny)``
+    indexed [i_x, j_y]. Returns psi ``(nx, ny)``.
+    """
+    dy = np.diff(g)
+    psi_y = np.concatenate([np.zeros((u.shape[0], 1)),
+                            np.cumsum(0.5 * (u[:, 1:] + u[:, :-1]) * dy, axis=1)], axis=1)
+    psi_x = -np.concatenate([np.zeros((1, v.shape[1])),
+                             np.cumsum(0.5 * (v[1:] + v[:-1]) * dy[:, None], axis=0)], axis=0)
+    return 0.5 * (psi_x + psi_y)
+
+
+def vortex_centre(g, psi):
+    """Location and value of min psi, refined by a quadratic fit on the 3x3 stencil."""
+    i, j = np.unravel_index(np.argmin(psi[1:-1, 1:-1]), (psi.shape[0] - 2, psi.shape[1] - 2))
+    i, j = i + 1, j + 1
+    h = g[1] - g[0]
+    p = psi[i - 1:i + 2, j - 1:j + 2]
+    fx = (p[2, 1] - p[0, 1]) / (2 * h)
+    fy = (p[1, 2] - p[1, 0]) / (2 * h)
+    fxx = (p[2, 1] - 2 * p[1, 1] + p[0, 1]) / h**2
+    fyy = (p[1, 2] - 2 * p[1, 1] + p[1, 0]) / h**2
+    fxy = (p[2, 2] - p[2, 0] - p[0, 2] + p[0, 0]) / (4 * h**2)
+    hess = np.array([[fxx, fxy], [fxy, fyy]])
+    try:
+        step = -np.linalg.solve(hess, [fx, fy])
+    except np.linalg.LinAlgError:
+        step = np.zeros(2)
+    if np.any(np.abs(step) > h):
+        step = np.zeros(2)
+    psi_min = p[1, 1] + 0.5 * (fx * step[0] + fy * step[1])
+    return (float(g[i] + step[0]), float(g[j] + step[1])), float(psi_min)
+
+
+def profile_errors(pos, ref, own):
+    """RMS and max abs difference over the finite reference values."""
+    ok = np.isfinite(ref)
+    d = np.asarray(own)[ok] - np.asarray(ref)[ok]
+    return {"rms": float(np.sqrt(np.mean(d**2))), "max": float(np.max(np.abs(d)))}
+
+
+def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n_grid=101):
+    """Centrelines, vortex centre, psi_min and errors against the references at ``re``.
+
+    ``states``: frames to average (e.g. the last saved ones). Velocities are
+    scaled by ``lid_velocity``, positions by ``length``, psi by both.
+    Returns a dict (numpy / float values), with ``errors`` holding
+    ``{ref}_{u|v}_{rms|max}`` and ``vortex_distance`` where a reference exists.
+    """
+    from .references import reference_profiles, vortex_centres
+
+    refs = reference_profiles(re)
+    fine = np.linspace(0.0, 1.0, 201)
+    u_f, v_f = centrelines(scene, states, params, fine, fine, length=length)
+    out = {"fine": {"s": fine, "u": u_f / lid_velocity, "v": v_f / lid_velocity}}
+    errors = {}
+    for name, ref in refs.items():
+        (ys, ur), (xs, vr) = ref["u"], ref["v"]
+        u, v = centrelines(scene, states, params, ys, xs, length=length)
+        u, v = u / lid_velocity, v / lid_velocity
+        out[name] = {"y": ys, "u_ref": ur, "u": u, "x": xs, "v_ref": vr, "v": v}
+        for comp, r, o in (("u", ur, u), ("v", vr, v)):
+            e = profile_errors(None, r, o)
+            errors[f"{name}_{comp}_rms"] = e["rms"]
+            errors[f"{name}_{comp}_max"] = e["max"]
+    g, ug, vg = velocity_grid(scene, states, params, n_grid, length=length)
+    psi = streamfunction(g / length, ug / lid_velocity, vg / lid_velocity)
+    centre, psi_min = vortex_centre(g / length, psi)
+    out.update(grid=g / length, ugrid=ug / lid_velocity, vgrid=vg / lid_velocity, psi=psi,
+               vortex_centre=centre, psi_min=psi_min)
+    refc = [r for r in vortex_centres() if r["re"] == float(re) and np.isfinite(r["yc"])]
+    if refc:
+        r0 = refc[0]
+        errors["vortex_distance"] = float(np.hypot(centre[0] - r0["xc"], centre[1] - r0["yc"]))
+        errors["vortex_reference"] = r0["source"]
+    out["errors"] = errors
+    return out

@@ -1,0 +1,35 @@
+"""Shared helpers for building particle lattices and parameters of the cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kernels import get_kernel
+
+
+def positive(name, value):
+    """Raise ``ValueError`` unless ``value`` is a finite number > 0."""
+    if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
+            and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {name}={value!r}")
+    return float(value)
+
+
+def positive_int(name, value, minimum=1):
+    if not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {name}={value!r}")
+    return int(value)
+
+
+def wall_layers(kernel: str, h: float, dx: float) -> int:
+    """Layers of dummy particles needed to cover the kernel support."""
+    return int(math.ceil(get_kernel(kernel).support * h / dx - 1e-9))
+
+
+def grid_points(counts, dx, offset):
+    """Cell-centred lattice ``(prod(counts), dim)``: x_i = offset + (i + 1/2) dx."""
+    axes = [offset[d] + (np.arange(c) + 0.5) * dx for d, c in enumerate(counts)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in mesh], axis=1)

@@ -1,0 +1,287 @@
+"""The three kinds of object: static ``Scene``, traced ``Params``, evolving ``State``.
+
+* ``Scene`` is a frozen, hashable dataclass of Python values (dimension, particle
+  counts, box, kernel name, which physics terms are on, neighbour capacities).
+  It is closed over by ``make_step``; changing it recompiles.
+* ``Params`` is an ``eqx.Module`` whose every field is a JAX array leaf (h, c0, nu,
+  ...). It is the only thing ``jax.grad`` and ``jax.vmap`` touch.
+* ``State`` is an ``eqx.Module`` pytree carried through ``lax.scan``.
+
+Particles are ordered fluid first, then fixed walls, then moving walls, so that
+"targets only" slices such as ``x[:n_fluid]`` are static.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+from jax import Array
+
+from .kernels import get_kernel
+
+__all__ = ["Kind", "Status", "Scene", "Params", "State", "describe_status"]
+
+
+class Kind(enum.IntEnum):
+    """Particle kinds stored in ``State.kind``."""
+
+    FLUID = 0
+    WALL = 1
+    MOVING_WALL = 2
+
+
+class Status(enum.IntFlag):
+    """Error bits OR-ed into ``State.status`` during a run (checked on the host)."""
+
+    OK = 0
+    NEIGHBOUR_OVERFLOW = 1
+    CELL_OVERFLOW = 2
+    NONFINITE = 4
+    DENSITY_RANGE = 8
+    ESCAPED = 16
+
+
+_STATUS_TEXT = {
+    Status.NEIGHBOUR_OVERFLOW: "neighbour list overflow (more neighbours than capacity)",
+    Status.CELL_OVERFLOW: "cell list overflow (more particles in a cell than capacity)",
+    Status.NONFINITE: "non-finite value (NaN/inf) in positions, velocities or density",
+    Status.DENSITY_RANGE: "density ratio rho/rho0 outside the allowed range",
+    Status.ESCAPED: "fluid particle left the domain (through a wall)",
+}
+
+
+def describe_status(code: int) -> str:
+    """Human-readable text for a ``Status`` bit mask."""
+    code = int(code)
+    if code == 0:
+        return "ok"
+    return "; ".join(t for bit, t in _STATUS_TEXT.items() if code & bit)
+
+
+DENSITY_SCHEMES = ("summation", "continuity")
+PRESSURE_FORMS = ("adami", "monaghan")
+WALL_MODELS = ("adami", "none")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """Static description of a simulation (hashable; a change recompiles).
+
+    Attributes:
+      dim: spatial dimension, 2 or 3.
+      n_fluid, n_wall, n_moving: particle counts (fluid first in every array).
+      box_lo, box_hi: corners of the domain including wall layers, ``(dim,)`` [m].
+      periodic: per-axis periodicity.
+      kernel: kernel name in ``sph_jax.kernels.KERNELS``.
+      h_max: largest smoothing length the run will see [m]; sets the grid cut-off.
+      skin: Verlet skin added to the cut-off [m]; the list is rebuilt when a
+        particle has moved more than ``skin / 2`` since the last build.
+      neighbour_capacity: neighbours stored per particle (static buffer size).
+      cell_capacity: particles stored per grid cell.
+      density: "summation" (Adami 2013 eq. 7) or "continuity" (Monaghan 1992 eq. 3.1).
+      pressure_form: "adami" (Adami 2013 eq. 8 inter-particle pressure) or
+        "monaghan" (symmetric p/rho^2 form, Monaghan 1992 eq. 3.3).
+      viscosity: Morris 1997 laminar viscosity on/off.
+      transport_velocity: Adami, Hu & Adams 2013 transport-velocity formulation.
+      body_force: constant body force on/off.
+      wall_model: "adami" (generalized wall BC, Adami 2012) or "none".
+      gamma: Tait exponent (1 is the linear equation of state).
+      lid_direction: unit vector of the moving-wall velocity.
+      density_bounds: allowed rho/rho0 range; outside it the run is stopped.
+      fluid_lo, fluid_hi: region fluid must stay in on walled axes (default: box);
+        a fluid particle outside it has gone through a wall.
+    """
+
+    dim: int
+    n_fluid: int
+    n_wall: int = 0
+    n_moving: int = 0
+    box_lo: tuple = (0.0, 0.0)
+    box_hi: tuple = (1.0, 1.0)
+    periodic: tuple = (False, False)
+    kernel: str = "wendland_c2"
+    h_max: float = 0.05
+    skin: float = 0.0
+    neighbour_capacity: int = 32
+    cell_capacity: int = 16
+    density: str = "summation"
+    pressure_form: str = "adami"
+    viscosity: bool = True
+    transport_velocity: bool = True
+    body_force: bool = False
+    wall_model: str = "adami"
+    gamma: float = 1.0
+    lid_direction: tuple = (1.0, 0.0)
+    density_bounds: tuple = (0.5, 2.0)
+    fluid_lo: tuple | None = None
+    fluid_hi: tuple | None = None
+
+    def __post_init__(self):
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got dim={self.dim!r}")
+        for name in ("n_fluid", "n_wall", "n_moving"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name} must be a non-negative int, got {name}={v!r}")
+        if self.n_fluid < 1:
+            raise ValueError(f"n_fluid must be >= 1, got n_fluid={self.n_fluid}")
+        for name in ("box_lo", "box_hi", "periodic", "lid_direction"):
+            if len(getattr(self, name)) != self.dim:
+                raise ValueError(
+                    f"{name} must have dim={self.dim} entries, got {name}={getattr(self, name)!r}"
+                )
+        if any(hi <= lo for lo, hi in zip(self.box_lo, self.box_hi)):
+            raise ValueError(
+                f"box_hi must exceed box_lo on every axis, got box_lo={self.box_lo}, "
+                f"box_hi={self.box_hi}"
+            )
+        get_kernel(self.kernel)  # raises ValueError on unknown names
+        if not self.h_max > 0:
+            raise ValueError(f"h_max must be > 0, got h_max={self.h_max!r}")
+        if self.skin < 0:
+            raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
+        for name in ("neighbour_capacity", "cell_capacity"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {name}={getattr(self, name)!r}")
+        _choice("density", self.density, DENSITY_SCHEMES)
+        _choice("pressure_form", self.pressure_form, PRESSURE_FORMS)
+        _choice("wall_model", self.wall_model, WALL_MODELS)
+        if not self.gamma >= 1.0:
+            raise ValueError(f"gamma must be >= 1, got gamma={self.gamma!r}")
+        for ax, p in enumerate(self.periodic):
+            if p and self.box_hi[ax] - self.box_lo[ax] < 3 * self.cutoff:
+                raise ValueError(
+                    f"a periodic axis needs at least 3 grid cells: box length on axis {ax} is "
+                    f"{self.box_hi[ax] - self.box_lo[ax]}, cut-off is {self.cutoff}"
+                )
+
+    @property
+    def fluid_bounds(self) -> tuple:
+        lo = self.box_lo if self.fluid_lo is None else self.fluid_lo
+        hi = self.box_hi if self.fluid_hi is None else self.fluid_hi
+        return tuple(lo), tuple(hi)
+
+    @property
+    def n(self) -> int:
+        return self.n_fluid + self.n_wall + self.n_moving
+
+    @property
+    def support(self) -> float:
+        return get_kernel(self.kernel).support
+
+    @property
+    def cutoff(self) -> float:
+        """Static interaction radius of the grid: support * h_max + skin [m]."""
+        return self.support * self.h_max + self.skin
+
+    @property
+    def grid_shape(self) -> tuple:
+        """Number of cells per axis (cells at least ``cutoff`` wide)."""
+        return tuple(
+            max(1, int(math.floor((hi - lo) / self.cutoff)))
+            for lo, hi in zip(self.box_lo, self.box_hi)
+        )
+
+    def replace(self, **kw) -> "Scene":
+        return dataclasses.replace(self, **kw)
+
+
+def _choice(name, value, options):
+    if value not in options:
+        raise ValueError(f"{name} must be one of {list(options)}, got {name}={value!r}")
+
+
+def _as_float(x):
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+class Params(eqx.Module):
+    """Traced physical and numerical parameters (all JAX array leaves).
+
+    Attributes (SI or nondimensional units, consistently):
+      h: smoothing length [m].
+      c0: artificial speed of sound [m/s].
+      nu: kinematic viscosity [m^2/s].
+      rho0: reference density [kg/m^3].
+      lid_velocity: speed of the moving wall along ``Scene.lid_direction`` [m/s].
+      dt: time step [s].
+      body_force: ``(dim,)`` acceleration applied to fluid [m/s^2].
+      alpha, beta: Monaghan artificial-viscosity constants (Monaghan 1992 eq. 4.2).
+      p_background: background pressure of the transport-velocity formulation
+        (Adami, Hu & Adams 2013, eq. 13) [Pa].
+      p_offset: constant added to the equation of state (chi in Adami 2013 eq. 10) [Pa].
+    """
+
+    h: Array = eqx.field(converter=_as_float)
+    c0: Array = eqx.field(converter=_as_float)
+    nu: Array = eqx.field(converter=_as_float)
+    rho0: Array = eqx.field(converter=_as_float)
+    lid_velocity: Array = eqx.field(converter=_as_float)
+    dt: Array = eqx.field(converter=_as_float)
+    body_force: Array = eqx.field(converter=_as_float)
+    alpha: Array = eqx.field(converter=_as_float, default=0.0)
+    beta: Array = eqx.field(converter=_as_float, default=0.0)
+    p_background: Array = eqx.field(converter=_as_float, default=0.0)
+    p_offset: Array = eqx.field(converter=_as_float, default=0.0)
+
+
+class State(eqx.Module):
+    """Particle state carried through the scan.
+
+    Attributes:
+      x: ``(N, dim)`` positions [m].
+      v: ``(N, dim)`` velocities [m/s] (prescribed velocity for walls).
+      vt: ``(N, dim)`` transport (advection) velocity [m/s]; equals ``v`` without TVF.
+      rho: ``(N,)`` density [kg/m^3].
+      p: ``(N,)`` pressure [Pa].
+      m: ``(N,)`` mass [kg].
+      kind: ``(N,)`` int32 ``Kind`` codes.
+      dvdt: ``(N, dim)`` acceleration from the last force evaluation [m/s^2].
+      dvtdt: ``(N, dim)`` background-pressure (transport) acceleration [m/s^2].
+      drhodt: ``(N,)`` density rate for the continuity scheme [kg/m^3/s].
+      t: scalar time [s]; step: scalar int32 step count.
+      status: scalar int32 ``Status`` bits; fail_step: first step with a bit set (-1 if none).
+    """
+
+    x: Array
+    v: Array
+    vt: Array
+    rho: Array
+    p: Array
+    m: Array
+    kind: Array
+    dvdt: Array
+    dvtdt: Array
+    drhodt: Array
+    t: Array
+    step: Array
+    status: Array
+    fail_step: Array
+
+    @staticmethod
+    def create(x, v, rho, m, kind, p=None) -> "State":
+        """A state at t = 0 with zero rates; arrays are validated for shape."""
+        x = _as_float(x)
+        n, dim = x.shape
+        v = _as_float(v)
+        rho = _as_float(rho)
+        m = _as_float(m)
+        kind = jnp.asarray(kind, dtype=jnp.int32)
+        p = jnp.zeros_like(rho) if p is None else _as_float(p)
+        for name, arr, shape in (("v", v, (n, dim)), ("rho", rho, (n,)), ("m", m, (n,)),
+                                 ("kind", kind, (n,)), ("p", p, (n,))):
+            if arr.shape != shape:
+                raise ValueError(
+                    f"{name} must have shape {shape} to match x of shape {x.shape}, "
+                    f"got {name}.shape={arr.shape}"
+                )
+        return State(
+            x=x, v=v, vt=v, rho=rho, p=p, m=m, kind=kind,
+            dvdt=jnp.zeros_like(x), dvtdt=jnp.zeros_like(x), drhodt=jnp.zeros_like(rho),
+            t=jnp.zeros((), x.dtype), step=jnp.zeros((), jnp.int32),
+            status=jnp.zeros((), jnp.int32), fail_step=jnp.full((), -1, jnp.int32),
+        )

@@ -1,0 +1,199 @@
+"""Fixed-radius neighbour search on a cell grid with fixed-capacity buffers.
+
+Design after jax-md's ``partition.py``:
+
+* ``allocate(scene, x)`` runs on the host, counts the real occupancy with numpy
+  and returns a ``Scene`` whose ``cell_capacity`` / ``neighbour_capacity`` hold it
+  with a safety factor. Capacities are static: a new capacity recompiles.
+* ``build(scene, x)`` is jittable and returns a ``NeighbourList`` with fixed shapes.
+  Empty slots hold the sentinel index ``N`` (one past the last particle); consumers
+  mask with ``idx < N``. Occupancy above capacity sets ``Status`` bits, never a
+  silent truncation going unnoticed: the host driver reallocates and reruns.
+* ``update(scene, nl, x)`` reuses the list while no particle has moved more than
+  ``scene.skin / 2`` since the last build (Verlet list), otherwise rebuilds.
+
+Pairs between two wall particles are never stored: walls only need fluid
+neighbours (pressure / velocity extrapolation, Adami et al. 2012 eqs. 22-28).
+
+NOTE: the topology (which pairs interact) is not differentiable; positions are
+passed through ``lax.stop_gradient`` before the search. Distances used by the
+physics are recomputed from the traced positions, so gradients flow through them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from .core import Scene, Status
+
+__all__ = ["NeighbourList", "allocate", "build", "update", "brute_force_pairs", "displacement"]
+
+
+class NeighbourList(eqx.Module):
+    """Dense neighbour block.
+
+    Attributes:
+      idx: ``(N, K)`` int32 neighbour indices, sentinel ``N`` in empty slots.
+      x_ref: ``(N, dim)`` positions at the last build (for the skin check).
+      status: int32 ``Status`` bits of the last build (overflow).
+      n_builds: int32 number of builds so far (diagnostic).
+    """
+
+    idx: Array
+    x_ref: Array
+    status: Array
+    n_builds: Array
+
+
+def displacement(scene: Scene, xi: Array, xj: Array) -> Array:
+    """``xi - xj`` with the minimum-image convention on periodic axes. ``(..., dim)``."""
+    d = xi - xj
+    if any(scene.periodic):
+        length = jnp.asarray(np.subtract(scene.box_hi, scene.box_lo), d.dtype)
+        per = jnp.asarray(scene.periodic)
+        d = jnp.where(per, d - length * jnp.round(d / length), d)
+    return d
+
+
+def _cell_coords(scene: Scene, x: Array) -> Array:
+    shape = np.asarray(scene.grid_shape)
+    lo = jnp.asarray(scene.box_lo, x.dtype)
+    width = jnp.asarray((np.subtract(scene.box_hi, scene.box_lo)) / shape, x.dtype)
+    c = jnp.floor((x - lo) / width).astype(jnp.int32)
+    per = np.asarray(scene.periodic)
+    # periodic axes wrap; walled axes clamp (an escaped particle is flagged elsewhere)
+    return jnp.where(per, jnp.mod(c, shape), jnp.clip(c, 0, shape - 1))
+
+
+def _candidates(scene: Scene, x: Array):
+    """Candidate neighbours from the 3^dim surrounding cells. ``(N, 3^dim * C)``."""
+    n = x.shape[0]
+    shape = np.asarray(scene.grid_shape)
+    n_cells = int(np.prod(shape))
+    cap = scene.cell_capacity
+    c = _cell_coords(scene, x)
+    strides = np.cumprod((1,) + tuple(shape[::-1][:-1]))[::-1].astype(np.int32)
+    flat = (c * strides).sum(-1)
+    order = jnp.argsort(flat)
+    sorted_cells = flat[order]
+    cells = jnp.arange(n_cells, dtype=flat.dtype)
+    start = jnp.searchsorted(sorted_cells, cells, side="left")
+    count = jnp.searchsorted(sorted_cells, cells, side="right") - start
+    cell_overflow = jnp.max(count) > cap
+
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=scene.dim)), np.int32)
+    nc = c[:, None, :] + offsets[None]  # (N, 3^d, d)
+    per = np.asarray(scene.periodic)
+    valid_cell = jnp.all(per | ((nc >= 0) & (nc < shape)), axis=-1)
+    nc = jnp.where(per, jnp.mod(nc, shape), jnp.clip(nc, 0, shape - 1))
+    nflat = (nc * strides).sum(-1)  # (N, 3^d)
+    slot = jnp.arange(cap, dtype=jnp.int32)
+    pos = start[nflat][..., None] + slot  # (N, 3^d, C)
+    ok = valid_cell[..., None] & (slot < count[nflat][..., None])
+    cand = jnp.where(ok, order[jnp.clip(pos, 0, n - 1)], n)
+    return cand.reshape(n, -1), cell_overflow
+
+
+def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourList:
+    """Build the neighbour list for positions ``x`` ``(N, dim)`` (jittable)."""
+    x = jax.lax.stop_gradient(x)
+    n = x.shape[0]
+    cand, cell_overflow = _candidates(scene, x)
+    xj = x[jnp.clip(cand, 0, n - 1)]
+    d = displacement(scene, x[:, None, :], xj)
+    r2 = jnp.sum(d * d, axis=-1)
+    i = jnp.arange(n, dtype=jnp.int32)[:, None]
+    is_wall_i = i >= scene.n_fluid
+    is_wall_j = cand >= scene.n_fluid
+    mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2) & ~(is_wall_i & is_wall_j)
+    return _compact(scene, cand, mask, x, cell_overflow, n_builds)
+
+
+def _compact(scene, cand, mask, x, cell_overflow, n_builds):
+    """Pack the masked candidates left into ``(N, K)`` with sentinel ``N``."""
+    n = x.shape[0]
+    k = scene.neighbour_capacity
+    slot = jnp.cumsum(mask, axis=1) - 1
+    slot = jnp.where(mask & (slot < k), slot, k)  # column k is a trash column
+    rows = jnp.broadcast_to(jnp.arange(n)[:, None], cand.shape)
+    idx = jnp.full((n, k + 1), n, jnp.int32).at[rows, slot].set(cand.astype(jnp.int32))[:, :k]
+    nb_overflow = jnp.max(jnp.sum(mask, axis=1)) > k
+    status = (jnp.where(nb_overflow, int(Status.NEIGHBOUR_OVERFLOW), 0)
+              | jnp.where(cell_overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
+    nb = jnp.zeros((), jnp.int32) if n_builds is None else n_builds
+    return NeighbourList(idx=idx, x_ref=x, status=status, n_builds=nb + 1)
+
+
+def update(scene: Scene, nl: NeighbourList, x: Array) -> NeighbourList:
+    """Reuse ``nl`` while every particle moved less than ``skin / 2``; else rebuild."""
+    xs = jax.lax.stop_gradient(x)
+    moved = jnp.sum(displacement(scene, xs, nl.x_ref) ** 2, axis=-1)
+    need = jnp.max(moved) >= (0.5 * scene.skin) ** 2
+    return jax.lax.cond(
+        need,
+        lambda: build(scene, xs, nl.n_builds),
+        lambda: nl,
+    )
+
+
+def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int = 4) -> Scene:
+    """Host-side: size ``cell_capacity`` and ``neighbour_capacity`` for positions ``x``.
+
+    Counts the actual maximum occupancy with numpy and returns
+    ``scene.replace(cell_capacity=..., neighbour_capacity=...)`` holding
+    ``ceil(occupancy * capacity_multiplier) + extra``. Not jittable.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape != (scene.n, scene.dim):
+        raise ValueError(f"x must have shape {(scene.n, scene.dim)}, got x.shape={x.shape}")
+    shape = np.asarray(scene.grid_shape)
+    width = np.subtract(scene.box_hi, scene.box_lo) / shape
+    c = np.floor((x - np.asarray(scene.box_lo)) / width).astype(np.int64)
+    c = np.where(scene.periodic, np.mod(c, shape), np.clip(c, 0, shape - 1))
+    flat = np.ravel_multi_index(c.T, tuple(shape))
+    cell_occ = int(np.bincount(flat, minlength=int(np.prod(shape))).max())
+    nb = int(brute_force_counts(scene, x).max())
+    return scene.replace(
+        cell_capacity=int(math.ceil(cell_occ * capacity_multiplier)) + extra,
+        neighbour_capacity=max(1, int(math.ceil(nb * capacity_multiplier)) + extra),
+    )
+
+
+def brute_force_counts(scene: Scene, x) -> np.ndarray:
+    """Neighbour counts per particle by all pairs (numpy, chunked)."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    out = np.zeros(n, np.int64)
+    length = np.subtract(scene.box_hi, scene.box_lo)
+    for s in range(0, n, 1024):
+        d = x[s:s + 1024, None, :] - x[None]
+        d = np.where(scene.periodic, d - length * np.round(d / length), d)
+        r2 = (d * d).sum(-1)
+        ok = r2 < scene.cutoff**2
+        ii = np.arange(s, min(s + 1024, n))
+        ok[np.arange(len(ii)), ii] = False
+        wall = np.arange(n) >= scene.n_fluid
+        ok &= ~(wall[ii][:, None] & wall[None])
+        out[s:s + 1024] = ok.sum(1)
+    return out
+
+
+def brute_force_pairs(scene: Scene, x) -> set:
+    """All interacting ``(i, j)`` pairs by exhaustive search (for tests)."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    length = np.subtract(scene.box_hi, scene.box_lo)
+    d = x[:, None, :] - x[None]
+    d = np.where(scene.periodic, d - length * np.round(d / length), d)
+    ok = (d * d).sum(-1) < scene.cutoff**2
+    np.fill_diagonal(ok, False)
+    wall = np.arange(n) >= scene.n_fluid
+    ok &= ~(wall[:, None] & wall[None])
+    return set(zip(*np.nonzero(ok)))

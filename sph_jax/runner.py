@@ -1,0 +1,252 @@
+"""Rollouts: the pure ``simulate`` (one ``lax.scan``) and the host driver ``run``.
+
+``simulate`` is jit-able, differentiable and vmappable in ``Params``; it builds the
+neighbour list from the state, scans ``n_steps`` steps and returns the final
+state and (optionally) frames every ``save_every`` steps. Run-time problems are
+reported in ``State.status`` / ``State.fail_step`` and the state is frozen at the
+last good step; nothing is raised inside the scan.
+
+``run`` is the host loop users call for long runs: it runs ``simulate`` in chunks
+with a progress bar, reallocates the neighbour buffers and reruns a chunk on
+overflow, stops with a message naming the step and cause on blow-up, keeps the
+frames saved so far, and optionally stops at steady state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import neighbours as nbl
+from .core import Params, Scene, State, Status, describe_status
+from .step import evaluate_rates, make_step
+
+__all__ = ["simulate", "initialise", "run", "RunResult", "kinetic_energy", "SimulationError"]
+
+
+class SimulationError(RuntimeError):
+    """Raised by ``run(..., throw=True)`` when a run fails; carries the partial result."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+def kinetic_energy(scene: Scene, state: State):
+    """Kinetic energy of the fluid, 0.5 sum m |v|^2 [J] (per unit depth in 2-D)."""
+    nf = scene.n_fluid
+    return 0.5 * jnp.sum(state.m[:nf] * jnp.sum(state.v[:nf] ** 2, axis=-1))
+
+
+def initialise(scene: Scene, state: State, params: Params):
+    """Build the neighbour list and evaluate densities and rates at ``state``."""
+    nl = nbl.build(scene, state.x)
+    rho_half = state.rho[: scene.n_fluid]
+    return evaluate_rates(scene, state, nl, params, rho_half), nl
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
+                                             "checkpoint", "fresh"))
+def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
+             save_every: int | None = None, save_fn: Callable | None = None,
+             checkpoint: bool = False, fresh: bool = True):
+    """Advance ``state`` by ``n_steps`` steps.
+
+    Args:
+      scene: static scene (hashable; a change recompiles).
+      state: initial ``State``.
+      params: traced ``Params`` (differentiate / vmap here).
+      n_steps: number of steps (static).
+      save_every: save a frame every this many steps (``n_steps`` must be a
+        multiple); ``None`` saves nothing.
+      save_fn: ``f(state) -> pytree`` stored per frame (default: the whole state).
+      checkpoint: wrap the step in ``jax.checkpoint`` (recompute in reverse mode).
+      fresh: re-evaluate densities and rates at the start (needed when ``state``
+        was made by hand or ``params`` changed); keep True unless continuing.
+
+    Returns:
+      ``(final_state, frames)``; ``frames`` is ``None`` or the stacked ``save_fn``
+      outputs with a leading axis of ``n_steps // save_every``.
+    """
+    step = make_step(scene)
+    if checkpoint:
+        step = jax.checkpoint(step)
+    if fresh:
+        carry = initialise(scene, state, params)
+    else:
+        carry = (state, nbl.build(scene, state.x))
+
+    def body(c, _):
+        return step(c, params), None
+
+    if save_every is None:
+        (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+        return final, None
+    if save_every < 1 or n_steps % save_every:
+        raise ValueError(
+            f"save_every must divide n_steps, got save_every={save_every}, n_steps={n_steps}"
+        )
+    fn = save_fn if save_fn is not None else (lambda s: s)
+
+    def outer(c, _):
+        c, _ = jax.lax.scan(body, c, None, length=save_every)
+        return c, fn(c[0])
+
+    (final, _), frames = jax.lax.scan(outer, carry, None, length=n_steps // save_every)
+    return final, frames
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What ``run`` returns.
+
+    Attributes:
+      state: last good state; scene: the scene actually used (capacities may
+      have grown); frames: list of saved states (host numpy pytrees);
+      times, kinetic_energy: per chunk; n_steps: steps done; steady: whether the
+      steady-state criterion was met; failed / message: the cause and step;
+      compile_s, run_s: wall time of the first compile and of the run after it.
+    """
+
+    state: State
+    scene: Scene
+    frames: list
+    times: list
+    kinetic_energy: list
+    n_steps: int
+    steady: bool
+    failed: bool
+    message: str
+    compile_s: float
+    run_s: float
+    n_reallocations: int = 0
+
+
+def run(scene: Scene, state: State, params: Params, *, t_end: float | None = None,
+        n_steps: int | None = None, chunk_steps: int = 500, save_every: int | None = None,
+        steady_tol: float | None = None, steady_chunks: int = 3, t_min: float = 0.0,
+        progress: bool = True, throw: bool = False, on_chunk: Callable | None = None,
+        max_reallocations: int = 5) -> RunResult:
+    """Host driver: run in chunks of ``chunk_steps`` until ``t_end`` / ``n_steps``.
+
+    Steady state: after each chunk the relative rate of change of the kinetic
+    energy, |E_k - E_{k-1}| / (E_k dt_chunk), is compared with ``steady_tol``
+    [1/time]; ``steady_chunks`` consecutive chunks below it (and t >= t_min)
+    stop the run. Frames (every ``save_every`` steps, which must divide
+    ``chunk_steps``) are kept up to the failure, if any.
+    """
+    if (t_end is None) == (n_steps is None):
+        raise ValueError("give exactly one of t_end or n_steps")
+    dt = float(params.dt)
+    if not dt > 0:
+        raise ValueError(f"params.dt must be > 0, got dt={dt}")
+    total = n_steps if n_steps is not None else int(math.ceil(t_end / dt - 1e-9))
+    if chunk_steps < 1:
+        raise ValueError(f"chunk_steps must be >= 1, got chunk_steps={chunk_steps}")
+    if save_every is not None and chunk_steps % save_every:
+        raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
+    bar = _progress(total, progress)
+    frames, times, energies = [], [], []
+    done, quiet, n_realloc = 0, 0, 0
+    steady, failed, message = False, False, "completed"
+    compile_s, run_s = 0.0, 0.0
+    fresh = True
+    first = True
+    e_prev = float(kinetic_energy(scene, state))
+    while done < total:
+        k = min(chunk_steps, total - done)
+        se = save_every if (save_every is not None and k % save_every == 0) else None
+        t0 = time.perf_counter()
+        new, fr = simulate(scene, state, params, k, save_every=se, fresh=fresh)
+        new = jax.block_until_ready(new)
+        elapsed = time.perf_counter() - t0
+        if first:
+            compile_s, first = elapsed, False
+        else:
+            run_s += elapsed
+        code = int(new.status)
+        if code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW):
+            if n_realloc >= max_reallocations:
+                failed, message = True, f"neighbour buffers still overflow after {n_realloc} reallocations"
+                break
+            scene = _grow(scene, code)
+            n_realloc += 1
+            first = True  # a new scene recompiles
+            continue  # rerun the chunk from its start state
+        if fr is not None:
+            keep = np.asarray(fr.status) == 0
+            frames.extend(_unstack(jax.device_get(fr), keep))
+        if code:
+            failed = True
+            message = (f"run stopped at step {int(new.fail_step)} "
+                       f"(t = {int(new.fail_step) * dt:.6g}): {describe_status(code)}")
+            state = _set_status_free(new)
+            break
+        state, fresh = new, False
+        done += k
+        bar.update(k)
+        e = float(kinetic_energy(scene, state))
+        times.append(float(state.t))
+        energies.append(e)
+        if on_chunk is not None:
+            on_chunk(state)
+        if steady_tol is not None and e > 0:
+            rate = abs(e - e_prev) / (e * k * dt)
+            quiet = quiet + 1 if rate < steady_tol else 0
+            if quiet >= steady_chunks and float(state.t) >= t_min:
+                steady = True
+                message = f"steady state at t = {float(state.t):.6g} (dE/E/dt = {rate:.3g})"
+                break
+        e_prev = e
+    bar.close()
+    result = RunResult(state=state, scene=scene, frames=frames, times=times,
+                       kinetic_energy=energies, n_steps=int(state.step), steady=steady,
+                       failed=failed, message=message, compile_s=compile_s, run_s=run_s,
+                       n_reallocations=n_realloc)
+    if failed and throw:
+        raise SimulationError(message, result)
+    return result
+
+
+def _set_status_free(state):
+    return state  # frozen last good state, with status and fail_step kept for the caller
+
+
+def _grow(scene: Scene, code: int) -> Scene:
+    kw = {}
+    if code & Status.NEIGHBOUR_OVERFLOW:
+        kw["neighbour_capacity"] = int(math.ceil(scene.neighbour_capacity * 1.5)) + 1
+    if code & Status.CELL_OVERFLOW:
+        kw["cell_capacity"] = int(math.ceil(scene.cell_capacity * 1.5)) + 1
+    return scene.replace(**kw)
+
+
+def _unstack(frames, keep):
+    leaves, treedef = jax.tree_util.tree_flatten(frames)
+    return [jax.tree_util.tree_unflatten(treedef, [leaf[i] for leaf in leaves])
+            for i in range(len(keep)) if keep[i]]
+
+
+class _NoBar:
+    def update(self, k):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total, enabled):
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover
+        return _NoBar()
+    return tqdm(total=total, unit="step", mininterval=1.0)
