@@ -23,7 +23,7 @@ from .neighbours import displacement
 from .step import wall_velocity
 
 __all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfunction",
-           "vortex_centre", "profile_errors", "analyse_cavity", "velocity_grid"]
+           "vortex_centre", "stagnation_point", "profile_errors", "analyse_cavity", "velocity_grid"]
 
 
 def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
@@ -131,6 +131,30 @@ def vortex_centre(g, psi):
     return (float(g[i] + step[0]), float(g[j] + step[1])), float(psi_min)
 
 
+def stagnation_point(scene, states, params, guess, *, iters=12):
+    """Vortex centre as the zero of the time-averaged interpolated velocity.
+
+    The extremum of psi is where u = dpsi/dy and v = -dpsi/dx both vanish;
+    Newton's method on the SPH-interpolated (u, v) (Jacobian by ``jax.jacfwd``)
+    locates it without the grid quantisation and the integration error of psi.
+    Returns the point ``(dim,)``, or ``guess`` if Newton leaves its neighbourhood.
+    """
+    states = states if isinstance(states, (list, tuple)) else [states]
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states)
+
+    def mean_v(p):
+        f = jax.vmap(lambda s: sample_velocity(scene, s, params, p[None])[0])
+        return jnp.mean(f(stacked), axis=0)
+
+    newton = jax.jit(lambda p: p - jnp.linalg.solve(jax.jacfwd(mean_v)(p), mean_v(p)))
+    g0 = jnp.asarray(guess, states[0].x.dtype)
+    p = g0
+    for _ in range(iters):
+        p = newton(p)
+    ok = bool(jnp.all(jnp.isfinite(p))) and float(jnp.linalg.norm(p - g0)) < 2 * float(params.h)
+    return np.asarray(p) if ok else np.asarray(g0)
+
+
 def profile_errors(pos, ref, own):
     """RMS and max abs difference over the finite reference values."""
     ok = np.isfinite(ref)
@@ -164,7 +188,10 @@ def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n
             errors[f"{name}_{comp}_max"] = e["max"]
     g, ug, vg = velocity_grid(scene, states, params, n_grid, length=length)
     psi = streamfunction(g / length, ug / lid_velocity, vg / lid_velocity)
-    centre, psi_min = vortex_centre(g / length, psi)
+    centre_grid, psi_min = vortex_centre(g / length, psi)
+    centre = tuple(float(c) for c in stagnation_point(
+        scene, states, params, np.asarray(centre_grid) * length) / length)
+    out["vortex_centre_grid"] = centre_grid
     out.update(grid=g / length, ugrid=ug / lid_velocity, vgrid=vg / lid_velocity, psi=psi,
                vortex_centre=centre, psi_min=psi_min)
     refc = [r for r in vortex_centres() if r["re"] == float(re) and np.isfinite(r["yc"])]

@@ -9,7 +9,7 @@ for ``q >= support``. The normalisation constants ``sigma_d`` are derived so tha
 References:
   * Cubic B-spline: Monaghan & Lattanzio 1985, A&A 149:135, eq. (21).
   * Quintic spline: Morris 1996, PhD thesis (Monash), also Morris, Fox & Zhu
-    1997 JCP 136:214, eq. (4) (1-D constant 1/120; 2-D 7/(478 pi); 3-D 3/(359 pi)).
+    1997 JCP 136:214, eq. (4) (1-D constant 1/120; 2-D 7/(478 pi); 3-D 1/(120 pi)).
   * Wendland C2 / C4: Wendland 1995, Adv. Comput. Math. 4:389; scaling to
     support 2h as in Dehnen & Aly 2012, MNRAS 425:1068, Table 1.
   * Gaussian: Gingold & Monaghan 1977; truncated at 3h and renormalised by the
@@ -99,7 +99,8 @@ def _quintic_df(q):
 
 
 # NOTE: the 1-D constant is 1/120 (the seed thesis prints 120/h, a misprint).
-_QUINTIC_SIGMA = {1: 1.0 / 120.0, 2: 7.0 / (478.0 * math.pi), 3: 3.0 / (359.0 * math.pi)}
+# NOTE: the exact 3-D constant is 1/(120 pi); the often-quoted 3/(359 pi) is 0.3 % off.
+_QUINTIC_SIGMA = {1: 1.0 / 120.0, 2: 7.0 / (478.0 * math.pi), 3: 1.0 / (120.0 * math.pi)}
 
 
 # --- Wendland C2 and C4, support 2h (Dehnen & Aly 2012, Table 1) ---------------

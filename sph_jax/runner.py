@@ -137,9 +137,9 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     """Host driver: run in chunks of ``chunk_steps`` until ``t_end`` / ``n_steps``.
 
     Steady state: after each chunk the relative rate of change of the kinetic
-    energy, |E_k - E_{k-1}| / (E_k dt_chunk), is compared with ``steady_tol``
-    [1/time]; ``steady_chunks`` consecutive chunks below it (and t >= t_min)
-    stop the run. Frames (every ``save_every`` steps, which must divide
+    energy between the means of the last ``steady_chunks`` chunks and of the
+    ``steady_chunks`` before them, |dE/dt| / E [1/time], is compared with
+    ``steady_tol``; below it (and t >= t_min) the run stops. Frames (every ``save_every`` steps, which must divide
     ``chunk_steps``) are kept up to the failure, if any.
     """
     if (t_end is None) == (n_steps is None):
@@ -154,12 +154,11 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
         raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
     bar = _progress(total, progress)
     frames, times, energies = [], [], []
-    done, quiet, n_realloc = 0, 0, 0
+    done, n_realloc = 0, 0
     steady, failed, message = False, False, "completed"
     compile_s, run_s = 0.0, 0.0
     fresh = True
     first = True
-    e_prev = float(kinetic_energy(scene, state))
     while done < total:
         k = min(chunk_steps, total - done)
         se = save_every if (save_every is not None and k % save_every == 0) else None
@@ -187,7 +186,7 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
             failed = True
             message = (f"run stopped at step {int(new.fail_step)} "
                        f"(t = {int(new.fail_step) * dt:.6g}): {describe_status(code)}")
-            state = _set_status_free(new)
+            state = new  # frozen at the last good step, status and fail_step set
             break
         state, fresh = new, False
         done += k
@@ -197,14 +196,12 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
         energies.append(e)
         if on_chunk is not None:
             on_chunk(state)
-        if steady_tol is not None and e > 0:
-            rate = abs(e - e_prev) / (e * k * dt)
-            quiet = quiet + 1 if rate < steady_tol else 0
-            if quiet >= steady_chunks and float(state.t) >= t_min:
+        if steady_tol is not None:
+            rate = _energy_rate(times, energies, steady_chunks)
+            if rate is not None and rate < steady_tol and float(state.t) >= t_min:
                 steady = True
-                message = f"steady state at t = {float(state.t):.6g} (dE/E/dt = {rate:.3g})"
+                message = f"steady state at t = {float(state.t):.6g} (|dE/dt|/E = {rate:.3g})"
                 break
-        e_prev = e
     bar.close()
     result = RunResult(state=state, scene=scene, frames=frames, times=times,
                        kinetic_energy=energies, n_steps=int(state.step), steady=steady,
@@ -215,8 +212,18 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     return result
 
 
-def _set_status_free(state):
-    return state  # frozen last good state, with status and fail_step kept for the caller
+def _energy_rate(times, energies, w):
+    """|mean E over the last w chunks - mean over the w before| / (mean E * elapsed time).
+
+    Window means make the test insensitive to the chunk-to-chunk noise of SPH.
+    """
+    if len(energies) < 2 * w:
+        return None
+    new, old = np.mean(energies[-w:]), np.mean(energies[-2 * w:-w])
+    span = np.mean(times[-w:]) - np.mean(times[-2 * w:-w])
+    if not new > 0 or not span > 0:
+        return None
+    return float(abs(new - old) / (new * span))
 
 
 def _grow(scene: Scene, code: int) -> Scene:

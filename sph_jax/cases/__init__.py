@@ -1,5 +1,5 @@
 """Ready-made scenes: each module's ``setup(...)`` returns ``(scene, state, params)``."""
 
-from . import cavity
+from . import cavity, poiseuille, taylor_green
 
-__all__ = ["cavity"]
+__all__ = ["cavity", "poiseuille", "taylor_green"]

@@ -1,0 +1,131 @@
+"""Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR``.
+
+Runs the lid-driven cavity to steady state and writes ``summary.json``,
+``final_state.npz``, ``centrelines.csv``, ``centrelines.png``, ``flow.png``,
+``kinetic_energy.png`` (and a VTK series with ``--vtk``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+__all__ = ["main", "run_cavity"]
+
+
+def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, steady_tol=0.01,
+               average_time=5.0, vtk=False, progress=True, x64=False, scheme="modern",
+               **setup_options):
+    """Run the cavity, analyse it, write every output; returns the summary dict."""
+    import jax
+
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from . import io, plotting
+    from .analysis import analyse_cavity
+    from .cases import cavity
+    from .runner import run
+
+    os.makedirs(out, exist_ok=True)
+    length = setup_options.get("length", 1.0)
+    lid = setup_options.get("lid_velocity", 1.0)
+    scene, state, params = cavity.setup(re=re, nx=nx, scheme=scheme, **setup_options)
+    dt = float(params.dt)
+    t_unit = length / lid
+    chunk = max(10, int(round(t_unit / dt / 10)) * 10)  # ~ one time unit L/U per chunk
+    save_every = chunk // 10
+    print(f"cavity Re = {re:g}, nx = {nx}: {scene.n_fluid} fluid + "
+          f"{scene.n_wall + scene.n_moving} wall particles, dt = {dt:.4g}, "
+          f"kernel {scene.kernel}, h = {float(params.h):.4g}, c0 = {float(params.c0):.4g}")
+    t0 = time.perf_counter()
+    res = run(scene, state, params, t_end=t_end * t_unit, chunk_steps=chunk,
+              save_every=save_every, steady_tol=steady_tol / t_unit, steady_chunks=3,
+              t_min=t_min * t_unit, progress=progress)
+    wall = time.perf_counter() - t0
+    print(res.message)
+    t_last = float(res.state.t)
+    frames = [f for f in res.frames if float(f.t) >= t_last - average_time * t_unit]
+    frames = frames or [res.state]
+    a = analyse_cavity(res.scene, frames, params, re=re, length=length, lid_velocity=lid)
+    n_steps = int(res.state.step)
+    summary = {
+        "re": re, "nx": nx, "scheme": scheme, "kernel": scene.kernel,
+        "n_fluid": scene.n_fluid, "n_wall": scene.n_wall + scene.n_moving,
+        "dt": dt, "n_steps": n_steps, "t_end": t_last, "compile_s": res.compile_s,
+        "run_s": res.run_s, "wall_s": wall,
+        "steps_per_s": (n_steps - chunk) / res.run_s if res.run_s > 0 else math.nan,
+        "steady": res.steady, "failed": res.failed, "message": res.message,
+        "averaged_frames": len(frames), "average_time": average_time,
+        "vortex_centre": list(a["vortex_centre"]), "psi_min": a["psi_min"],
+        "errors": a["errors"], "dtype": str(np.asarray(res.state.x).dtype),
+    }
+    summary["particle_steps_per_s"] = summary["steps_per_s"] * scene.n
+    io.write_json(os.path.join(out, "summary.json"), summary)
+    io.save_final_state(os.path.join(out, "final_state.npz"), res.state, h=float(params.h),
+                        dx=length / nx, length=length, lid_velocity=lid, re=re)
+    io.write_centrelines_csv(os.path.join(out, "centrelines.csv"), a)
+    plotting.plot_centrelines(os.path.join(out, "centrelines.png"), a, re=re)
+    plotting.plot_flow(os.path.join(out, "flow.png"), a)
+    plotting.plot_kinetic_energy(os.path.join(out, "kinetic_energy.png"),
+                                 np.asarray(res.times) / t_unit, res.kinetic_energy)
+    if vtk:
+        io.write_vtk_series(os.path.join(out, "vtk"), res.frames)
+    _print_table(summary)
+    return summary
+
+
+def _print_table(s):
+    e = s["errors"]
+    print(f"\n{'quantity':<28}{'value':>12}")
+    print(f"{'-' * 40}")
+    rows = [("vortex centre x", s["vortex_centre"][0]), ("vortex centre y", s["vortex_centre"][1]),
+            ("psi_min", s["psi_min"])]
+    rows += [(k, v) for k, v in e.items() if isinstance(v, float)]
+    rows += [("steps", s["n_steps"]), ("t_end", s["t_end"]), ("compile s", s["compile_s"]),
+             ("run s", s["run_s"]), ("steps/s", s["steps_per_s"]),
+             ("particle-steps/s", s["particle_steps_per_s"])]
+    for k, v in rows:
+        print(f"{k:<28}{v:>12.5g}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="sph-jax", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("cavity", help="lid-driven cavity to steady state, plots and errors")
+    c.add_argument("--re", type=float, default=100.0, help="Reynolds number (default 100)")
+    c.add_argument("--nx", type=int, default=50, help="fluid particles per side (default 50)")
+    c.add_argument("--out", default="cavity_out", help="output directory")
+    c.add_argument("--scheme", default="modern", help="method preset (default modern)")
+    c.add_argument("--kernel", default=None, help="kernel name (default: the scheme's)")
+    c.add_argument("--h-factor", type=float, default=None, help="h / dx")
+    c.add_argument("--c0-factor", type=float, default=None, help="c0 / U")
+    c.add_argument("--t-end", type=float, default=40.0, help="max time in L/U (default 40)")
+    c.add_argument("--t-min", type=float, default=10.0, help="earliest steady stop, in L/U")
+    c.add_argument("--steady-tol", type=float, default=0.01,
+                   help="steady when |dE/dt| / E < tol (per L/U) between 3-chunk window means")
+    c.add_argument("--average-time", type=float, default=5.0,
+                   help="time window (L/U) of saved frames averaged for the profiles")
+    c.add_argument("--vtk", action="store_true", help="write a ParaView series (vtk/frame.pvd)")
+    c.add_argument("--x64", action="store_true", help="run in float64")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.command == "cavity":
+        opts = {k: v for k, v in (("kernel", args.kernel), ("h_factor", args.h_factor),
+                                  ("c0_factor", args.c0_factor)) if v is not None}
+        try:
+            run_cavity(re=args.re, nx=args.nx, out=args.out, t_end=args.t_end, t_min=args.t_min,
+                       steady_tol=args.steady_tol, average_time=args.average_time, vtk=args.vtk,
+                       progress=not args.no_progress, x64=args.x64, scheme=args.scheme, **opts)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Writing results: final state (npz), centrelines (csv), ParaView series (VTK via meshio).
+
+The VTK series is one ``.vtu`` file per frame (points with a vertex cell each and
+point data ``velocity``, ``density``, ``pressure``, ``kind``) written by meshio,
+plus a ``.pvd`` collection that ParaView opens as a time series.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+__all__ = ["save_final_state", "write_centrelines_csv", "write_vtk_series", "write_json"]
+
+
+def save_final_state(path, state, *, h, dx, length, lid_velocity, re):
+    """``npz`` with arrays x (N, d), v, rho, p, m, kind and scalars h, dx, length, ..."""
+    np.savez(path, x=np.asarray(state.x), v=np.asarray(state.v), rho=np.asarray(state.rho),
+             p=np.asarray(state.p), m=np.asarray(state.m), kind=np.asarray(state.kind),
+             h=float(h), dx=float(dx), length=float(length),
+             lid_velocity=float(lid_velocity), re=float(re))
+
+
+def write_centrelines_csv(path, analysis):
+    """Fine centrelines u(y) at x = 0.5 and v(x) at y = 0.5 (nondimensional)."""
+    f = analysis["fine"]
+    with open(path, "w") as fh:
+        fh.write("# u(y) on x=0.5 and v(x) on y=0.5, SPH Shepard interpolation, "
+                 "time-averaged; s is y for u and x for v\n")
+        fh.write("s,u,v\n")
+        for s, u, v in zip(f["s"], f["u"], f["v"]):
+            fh.write(f"{s:.6f},{u:.8f},{v:.8f}\n")
+
+
+def write_vtk_series(directory, frames, *, name="frame"):
+    """Write ``frames`` (states) as ``directory/name_XXXXX.vtu`` + ``directory/name.pvd``."""
+    import meshio
+
+    os.makedirs(directory, exist_ok=True)
+    entries = []
+    for k, s in enumerate(frames):
+        x = np.asarray(s.x, dtype=np.float64)
+        pts = np.zeros((len(x), 3))
+        pts[:, : x.shape[1]] = x
+        vel = np.zeros((len(x), 3))
+        vel[:, : x.shape[1]] = np.asarray(s.v)
+        mesh = meshio.Mesh(
+            pts, [("vertex", np.arange(len(x)).reshape(-1, 1))],
+            point_data={"velocity": vel, "density": np.asarray(s.rho, np.float64),
+                        "pressure": np.asarray(s.p, np.float64),
+                        "kind": np.asarray(s.kind, np.int32)},
+        )
+        fname = f"{name}_{k:05d}.vtu"
+        meshio.write(os.path.join(directory, fname), mesh)
+        entries.append((float(s.t), fname))
+    with open(os.path.join(directory, f"{name}.pvd"), "w") as fh:
+        fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                 "  <Collection>\n")
+        for t, fname in entries:
+            fh.write(f'    <DataSet timestep="{t:.9g}" part="0" file={quoteattr(fname)}/>\n')
+        fh.write("  </Collection>\n</VTKFile>\n")
+    return os.path.join(directory, f"{name}.pvd")
+
+
+def write_json(path, obj):
+    with open(path, "w") as fh:
+        json.dump(obj, fh, indent=2, default=_default)
+
+
+def _default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")

@@ -1,0 +1,65 @@
+"""Matplotlib figures of a cavity run (Agg backend, files only)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_centrelines", "plot_flow", "plot_kinetic_energy"]
+
+
+def plot_centrelines(path, analysis, *, re, label="sph_jax"):
+    """u(y) on x = 0.5 and v(x) on y = 0.5 against the references available at ``re``."""
+    f = analysis["fine"]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    ax[0].plot(f["u"], f["s"], "k-", label=label)
+    ax[1].plot(f["s"], f["v"], "k-", label=label)
+    markers = {"ghia": ("o", "Ghia et al. 1982"), "botella": ("s", "Botella & Peyret 1998")}
+    for name, (mk, lab) in markers.items():
+        if name in analysis:
+            r = analysis[name]
+            ax[0].plot(r["u_ref"], r["y"], mk, mfc="none", color="C0" if name == "ghia" else "C3",
+                       label=lab)
+            ax[1].plot(r["x"], r["v_ref"], mk, mfc="none", color="C0" if name == "ghia" else "C3",
+                       label=lab)
+    ax[0].set(xlabel="u / U", ylabel="y / L", title=f"u on x = 0.5, Re = {re:g}")
+    ax[1].set(xlabel="x / L", ylabel="v / U", title=f"v on y = 0.5, Re = {re:g}")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_flow(path, analysis, state=None, *, n_fluid=None, length=1.0, lid_velocity=1.0):
+    """Speed and streamlines (from the interpolated grid), vortex centre marked."""
+    g, u, v = analysis["grid"], analysis["ugrid"], analysis["vgrid"]
+    speed = np.hypot(u, v)
+    fig, ax = plt.subplots(figsize=(6, 5.2))
+    im = ax.pcolormesh(g, g, speed.T, shading="auto", cmap="viridis")
+    ax.streamplot(g, g, u.T, v.T, color="w", density=1.4, linewidth=0.6, arrowsize=0.6)
+    ax.contour(g, g, analysis["psi"].T, levels=12, colors="k", linewidths=0.4, alpha=0.5)
+    xc, yc = analysis["vortex_centre"]
+    ax.plot([xc], [yc], "r+", ms=12, mew=2, label=f"centre ({xc:.4f}, {yc:.4f})")
+    ax.set(xlim=(0, 1), ylim=(0, 1), aspect="equal", xlabel="x / L", ylabel="y / L",
+           title=f"|v| / U and streamlines, psi_min = {analysis['psi_min']:.5f}")
+    fig.colorbar(im, ax=ax, label="|v| / U")
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_kinetic_energy(path, times, energies):
+    """Kinetic energy against time (convergence to steady state)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(times, energies, "k.-", ms=3)
+    ax.set(xlabel="t U / L", ylabel="kinetic energy", title="convergence in time")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

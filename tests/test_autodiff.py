@@ -1,0 +1,70 @@
+"""grad and vmap over Params through every public run function."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import sph_jax
+from sph_jax.analysis import sample_velocity
+from sph_jax.cases import cavity, poiseuille, taylor_green
+
+N = 6
+
+
+def _loss(scene, state, name):
+    pts = jnp.asarray([[0.5, 0.25], [0.5, 0.75], [0.25, 0.5]])
+
+    def f(val, params):
+        p = eqx.tree_at(lambda q: getattr(q, name), params, val)
+        s, _ = sph_jax.simulate(scene, state, p, N)
+        return jnp.sum(sample_velocity(scene, s, p, pts) ** 2) + jnp.sum(s.v[:5] ** 2)
+
+    return f
+
+
+def test_grad_cavity_every_param_is_finite_and_matches_fd():
+    scene, state, params = cavity.setup(re=100.0, nx=8)
+    for name in ("h", "c0", "nu", "lid_velocity", "p_background", "dt"):
+        f = _loss(scene, state, name)
+        x0 = getattr(params, name)
+        g = jax.grad(f)(x0, params)
+        eps = 1e-6 * float(x0)
+        fd = (f(x0 + eps, params) - f(x0 - eps, params)) / (2 * eps)
+        assert np.isfinite(g), name
+        np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-9, err_msg=name)
+
+
+def test_grad_poiseuille_and_taylor_green_smoke():
+    for mod, kw in ((poiseuille, dict(nu=1.0, u_max=1.0, nx=6)),
+                    (taylor_green, dict(re=100.0, nx=12))):
+        scene, state, params = mod.setup(**kw)
+        g = jax.grad(lambda p: jnp.sum(sph_jax.simulate(scene, state, p, N)[0].v ** 2))(params)
+        leaves = jax.tree_util.tree_leaves(g)
+        assert all(np.all(np.isfinite(x)) for x in leaves)
+        assert abs(float(g.nu)) > 0
+
+
+def test_vmap_over_params_equals_loop():
+    scene, state, params = cavity.setup(re=100.0, nx=8)
+    nus = jnp.asarray([0.01, 0.02, 0.05])
+    batch = eqx.tree_at(lambda p: p.nu, params, nus)
+    axes = eqx.tree_at(lambda p: p.nu, jax.tree_util.tree_map(lambda _: None, params), 0,
+                       is_leaf=lambda x: x is None)
+    out, _ = jax.vmap(lambda p: sph_jax.simulate(scene, state, p, N), in_axes=(axes,))(batch)
+    for k, nu in enumerate(nus):
+        single, _ = sph_jax.simulate(scene, state, eqx.tree_at(lambda p: p.nu, params, nu), N)
+        np.testing.assert_allclose(out.v[k], single.v, rtol=1e-10, atol=1e-12)
+
+
+def test_frames_and_checkpoint_agree_with_plain_scan():
+    scene, state, params = cavity.setup(re=100.0, nx=8)
+    a, frames = sph_jax.simulate(scene, state, params, 6, save_every=2)
+    b, _ = sph_jax.simulate(scene, state, params, 6, checkpoint=True)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-14)
+    assert frames.x.shape == (3,) + state.x.shape
+    np.testing.assert_allclose(frames.x[-1], a.x)
+    ga = jax.grad(lambda p: jnp.sum(sph_jax.simulate(scene, state, p, 6)[0].v ** 2))(params)
+    gb = jax.grad(lambda p: jnp.sum(
+        sph_jax.simulate(scene, state, p, 6, checkpoint=True)[0].v ** 2))(params)
+    np.testing.assert_allclose(ga.nu, gb.nu, rtol=1e-10)

@@ -1,0 +1,88 @@
+"""Cavity: short runs in CI, the Re = 100 accuracy targets as slow tests."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import sph_jax
+from sph_jax.analysis import analyse_cavity, streamfunction, vortex_centre
+from sph_jax.cases import cavity
+from sph_jax.cli import main
+
+
+def test_setup_counts_and_kinds():
+    scene, state, params = cavity.setup(re=100.0, nx=20)
+    assert scene.n_fluid == 400
+    assert scene.n_wall + scene.n_moving == 26 * 26 - 400  # 3 layers for quintic, h = dx
+    kind = np.asarray(state.kind)
+    x = np.asarray(state.x)
+    assert np.all(x[kind == 2][:, 1] > 1.0) and np.all(kind[: scene.n_fluid] == 0)
+    assert abs(float(params.nu) - 0.01) < 1e-15
+    assert float(params.dt) <= 0.25 * float(params.h) / (float(params.c0) + 1.0)
+
+
+def test_short_run_develops_a_clockwise_vortex():
+    scene, state, params = cavity.setup(re=100.0, nx=16)
+    res = sph_jax.run(scene, state, params, t_end=2.0, chunk_steps=500, save_every=100,
+                      progress=False)
+    assert not res.failed, res.message
+    a = analyse_cavity(res.scene, res.frames[-3:], params, re=100.0, n_grid=41)
+    assert a["psi_min"] < -0.05  # clockwise primary vortex (psi < 0)
+    xc, yc = a["vortex_centre"]
+    assert 0.5 < xc < 0.8 and 0.6 < yc < 0.9
+    assert a["errors"]["ghia_u_rms"] < 0.1
+
+
+def test_streamfunction_of_solid_rotation():
+    g = np.linspace(0, 1, 81)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    # psi = sin(pi x) sin(pi y): u = dpsi/dy, v = -dpsi/dx, extremum at the centre
+    u = np.pi * np.sin(np.pi * xx) * np.cos(np.pi * yy)
+    v = -np.pi * np.cos(np.pi * xx) * np.sin(np.pi * yy)
+    psi = streamfunction(g, -u, -v)
+    (xc, yc), pmin = vortex_centre(g, psi)
+    assert abs(xc - 0.5) < 1e-6 and abs(yc - 0.5) < 1e-6 and abs(pmin + 1.0) < 1e-3
+
+
+def test_cli_writes_every_output(tmp_path):
+    out = tmp_path / "cav"
+    rc = main(["cavity", "--re", "100", "--nx", "12", "--out", str(out), "--t-end", "1",
+               "--t-min", "0.5", "--no-progress", "--vtk"])
+    assert rc == 0
+    for f in ("summary.json", "final_state.npz", "centrelines.csv", "centrelines.png",
+              "flow.png", "kinetic_energy.png", "vtk/frame.pvd"):
+        assert (out / f).exists(), f
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("re", "nx", "scheme", "n_fluid", "n_wall", "dt", "n_steps", "t_end",
+                "compile_s", "run_s", "steady", "vortex_centre", "psi_min"):
+        assert key in s, key
+    for key in ("ghia_u_rms", "ghia_u_max", "ghia_v_rms", "ghia_v_max", "vortex_distance"):
+        assert np.isfinite(s["errors"][key]), key
+    z = np.load(out / "final_state.npz")
+    assert z["x"].shape == (s["n_fluid"] + s["n_wall"], 2)
+    assert set(np.unique(z["kind"])) == {0, 1, 2}
+    for k in ("h", "dx", "length", "lid_velocity", "re"):
+        assert z[k].shape == ()
+    import meshio
+
+    first = sorted(os.listdir(out / "vtk"))[0]
+    m = meshio.read(out / "vtk" / first)
+    assert m.points.shape[0] == z["x"].shape[0] and "velocity" in m.point_data
+
+
+def test_cli_bad_argument_is_a_clear_error(capsys):
+    assert main(["cavity", "--nx", "0", "--no-progress"]) == 2
+    assert "nx" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("nx", [50])
+def test_cavity_re100_matches_ghia(nx, tmp_path):
+    from sph_jax.cli import run_cavity
+
+    s = run_cavity(re=100.0, nx=nx, out=str(tmp_path), progress=False)
+    e = s["errors"]
+    assert e["ghia_u_rms"] <= 0.008 and e["ghia_v_rms"] <= 0.010, e
+    assert e["vortex_distance"] <= 0.010, e

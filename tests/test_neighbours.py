@@ -1,0 +1,101 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sph_jax
+from sph_jax import neighbours as nbl
+from sph_jax.core import Scene, Status
+from sph_jax.step import evaluate_rates
+
+
+def _scene(dim, periodic, n_fluid, n_wall=0, h=0.1):
+    return Scene(dim=dim, n_fluid=n_fluid, n_wall=n_wall, box_lo=(0.0,) * dim,
+                 box_hi=(1.0,) * dim, periodic=(periodic,) * dim, kernel="wendland_c2",
+                 h_max=h, skin=0.02, wall_model="none", lid_direction=(1.0,) + (0.0,) * (dim - 1))
+
+
+def _pairs(nl, n):
+    idx = np.asarray(nl.idx)
+    return {(i, int(j)) for i in range(idx.shape[0]) for j in idx[i] if j < n}
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_grid_equals_brute_force(dim, periodic):
+    rng = np.random.default_rng(dim + 10 * periodic)
+    n = 400 if dim == 2 else 600
+    x = rng.uniform(0.0, 1.0, (n, dim))
+    scene = nbl.allocate(_scene(dim, periodic, n_fluid=n - 50, n_wall=50), x)
+    nl = jax.jit(lambda x: nbl.build(scene, x))(jnp.asarray(x))
+    assert int(nl.status) == 0
+    assert _pairs(nl, n) == nbl.brute_force_pairs(scene, x)
+    # no wall-wall pairs, no self pairs, sentinel N in the empty slots
+    idx = np.asarray(nl.idx)
+    assert np.all(idx[n - 50:][idx[n - 50:] < n] < n - 50)
+    assert not np.any(idx == np.arange(n)[:, None])
+    assert np.all((idx <= n) & (idx >= 0))
+
+
+def test_overflow_is_flagged_and_reallocation_clears_it():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 1.0, (300, 2))
+    scene = nbl.allocate(_scene(2, False, 300), x)
+    small = scene.replace(neighbour_capacity=3)
+    nl = nbl.build(small, jnp.asarray(x))
+    assert int(nl.status) & Status.NEIGHBOUR_OVERFLOW
+    crowd = scene.replace(cell_capacity=2)
+    assert int(nbl.build(crowd, jnp.asarray(x)).status) & Status.CELL_OVERFLOW
+    fixed = nbl.allocate(small, x)
+    assert int(nbl.build(fixed, jnp.asarray(x)).status) == 0
+
+
+def test_verlet_update_rebuilds_only_after_half_skin():
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.uniform(0.0, 1.0, (200, 2)))
+    scene = nbl.allocate(_scene(2, True, 200), np.asarray(x))
+    nl = nbl.build(scene, x)
+    same = nbl.update(scene, nl, x + 0.4 * scene.skin / 2)
+    assert int(same.n_builds) == int(nl.n_builds)
+    moved = nbl.update(scene, nl, x.at[0].add(0.6 * scene.skin))
+    assert int(moved.n_builds) == int(nl.n_builds) + 1
+
+
+def _all_pairs_list(scene, n):
+    """Neighbour list holding every pair (brute force), for comparison."""
+    idx = np.array([[j for j in range(n) if j != i and not (i >= scene.n_fluid
+                     and j >= scene.n_fluid)] + [n] * 0 for i in range(n)], dtype=object)
+    k = max(len(r) for r in idx)
+    full = np.full((n, k), n, np.int32)
+    for i, r in enumerate(idx):
+        full[i, :len(r)] = r
+    return nbl.NeighbourList(idx=jnp.asarray(full), x_ref=jnp.zeros((n, scene.dim)),
+                             status=jnp.zeros((), jnp.int32), n_builds=jnp.zeros((), jnp.int32))
+
+
+def test_rates_on_grid_equal_all_pairs():
+    scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    rng = np.random.default_rng(3)
+    nf = scene.n_fluid
+    x = np.asarray(state.x).copy()
+    x[:nf] += rng.uniform(-0.2, 0.2, (nf, 2)) * 0.1
+    v = np.zeros_like(x)
+    v[:nf] = rng.normal(size=(nf, 2)) * 0.1
+    st = sph_jax.State.create(x=x, v=v, rho=state.rho, m=state.m, kind=state.kind)
+    scene = nbl.allocate(scene, x)
+    grid = evaluate_rates(scene, st, nbl.build(scene, st.x), params, st.rho[:nf])
+    full = evaluate_rates(scene, st, _all_pairs_list(scene, scene.n), params, st.rho[:nf])
+    for name in ("rho", "p", "dvdt", "dvtdt"):
+        np.testing.assert_allclose(getattr(grid, name), getattr(full, name), rtol=1e-10,
+                                   atol=1e-10, err_msg=name)
+    assert float(jnp.max(jnp.abs(grid.dvdt))) > 0.1  # non-trivial forces were compared
+
+
+def test_runner_reallocates_on_overflow_and_gives_the_same_result():
+    scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    ref = sph_jax.run(scene, state, params, n_steps=40, chunk_steps=20, progress=False)
+    tight = scene.replace(neighbour_capacity=8, cell_capacity=4)
+    res = sph_jax.run(tight, state, params, n_steps=40, chunk_steps=20, progress=False)
+    assert res.n_reallocations >= 1 and not res.failed
+    assert res.scene.neighbour_capacity > 8
+    np.testing.assert_allclose(res.state.x, ref.state.x, atol=1e-12)
