@@ -1,6 +1,10 @@
 """sph_jax: differentiable, vectorised weakly-compressible SPH on JAX."""
 
-from . import cases, kernels, neighbours
+from . import _xla
+
+_xla.configure()  # before anything starts a JAX backend  # noqa: E402
+
+from . import cases, kernels, neighbours  # noqa: E402
 from .core import Kind as Kind, Params as Params, Scene as Scene, State as State
 from .core import Status as Status, describe_status as describe_status
 from .runner import RunResult as RunResult, run as run, simulate as simulate

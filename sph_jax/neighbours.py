@@ -143,12 +143,15 @@ def update(scene: Scene, nl: NeighbourList, x: Array) -> NeighbourList:
     )
 
 
-def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int = 4) -> Scene:
+def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int = 4,
+             neighbour_multiplier: float = 1.1, neighbour_extra: int = 2) -> Scene:
     """Host-side: size ``cell_capacity`` and ``neighbour_capacity`` for positions ``x``.
 
     Counts the actual maximum occupancy with numpy and returns
     ``scene.replace(cell_capacity=..., neighbour_capacity=...)`` holding
-    ``ceil(occupancy * capacity_multiplier) + extra``. Not jittable.
+    ``ceil(occupancy * multiplier) + extra``. Not jittable. The neighbour
+    margin is small on purpose: every slot costs pair arithmetic each step,
+    while an overflow only costs a reallocation and a rerun of one chunk.
     """
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape != (scene.n, scene.dim):
@@ -162,7 +165,7 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
     nb = int(brute_force_counts(scene, x).max())
     return scene.replace(
         cell_capacity=int(math.ceil(cell_occ * capacity_multiplier)) + extra,
-        neighbour_capacity=max(1, int(math.ceil(nb * capacity_multiplier)) + extra),
+        neighbour_capacity=max(1, int(math.ceil(nb * neighbour_multiplier)) + neighbour_extra),
     )
 
 

@@ -20,6 +20,7 @@ import math
 import time
 from typing import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,7 +29,8 @@ from . import neighbours as nbl
 from .core import Params, Scene, State, Status, describe_status
 from .step import evaluate_rates, make_step
 
-__all__ = ["simulate", "initialise", "run", "RunResult", "kinetic_energy", "SimulationError"]
+__all__ = ["simulate", "initialise", "relax", "run", "RunResult", "kinetic_energy",
+           "SimulationError"]
 
 
 class SimulationError(RuntimeError):
@@ -101,6 +103,35 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
 
     (final, _), frames = jax.lax.scan(outer, carry, None, length=n_steps // save_every)
     return final, frames
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps"))
+def relax(scene: Scene, state: State, params: Params, n_steps: int) -> State:
+    """Relax fluid positions towards a uniform, isotropic distribution.
+
+    Runs the step with the fluid velocity reset to zero after every step
+    (a damped, first-order descent driven by the pressure and background-
+    pressure forces of the transport-velocity formulation). A perfect lattice
+    is a poor start for strongly straining flows: a uniformly strained lattice
+    feels no background-pressure correction (sum_j grad W_ij = 0 by symmetry)
+    and eventually buckles. Returns the relaxed state with zero fluid velocity.
+    """
+    nf = scene.n_fluid
+    step = make_step(scene)
+
+    def still(s):
+        z = s.v.at[:nf].set(0.0)  # keep the rates: they drive the next shift
+        return eqx.tree_at(lambda q: (q.v, q.vt), s, (z, z))
+
+    carry = initialise(scene, still(state), params)
+
+    def body(c, _):
+        s, nl = step(c, params)
+        return (still(s), nl), None
+
+    (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+    return eqx.tree_at(lambda q: (q.t, q.step), final,
+                       (jnp.zeros_like(final.t), jnp.zeros_like(final.step)))
 
 
 @dataclasses.dataclass

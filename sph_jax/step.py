@@ -32,11 +32,12 @@ from .terms import (
     continuity_density_rate,
     density_summation,
     pair_geometry,
-    pressure_acceleration,
-    pressure_acceleration_monaghan,
-    transport_background_acceleration,
-    transport_stress_acceleration,
-    viscous_acceleration_morris,
+    pressure_monaghan_pair,
+    pressure_pair,
+    transport_background_pair,
+    transport_stress_pair,
+    viscous_morris_pair,
+    wall_pair_geometry,
 )
 
 __all__ = ["make_step", "evaluate_rates", "stable_dt", "wall_velocity", "check_status"]
@@ -83,10 +84,9 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     n, nf, dim = scene.n, scene.n_fluid, scene.dim
     h = params.h
     x, m = state.x, state.m
-    idx = nl.idx
-    xij = nbl.displacement(scene, x[:, None, :], _gather(x, idx))
-    pairs = pair_geometry(kern, dim, h, idx, xij, n)
-    pf = jax.tree_util.tree_map(lambda a: a[:nf], pairs)
+    idx_f = nl.idx[:nf]
+    xij_f = nbl.displacement(scene, x[:nf, None, :], _gather(x, idx_f))
+    pf = pair_geometry(kern, dim, h, idx_f, xij_f, n)
     v_wall = wall_velocity(scene, state.kind[nf:], params)
     v_all = jnp.concatenate([state.v[:nf], v_wall])
     m_f = m[:nf]
@@ -103,8 +103,10 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     # --- walls: extrapolated pressure, density and no-slip velocity --------------
     nw = n - nf
     if nw and scene.wall_model == "adami":
-        pw = jax.tree_util.tree_map(lambda a: a[nf:], pairs)
-        fluid_mask = pw.j < nf
+        idx_w = nl.idx[nf:]
+        fluid_mask = idx_w < nf  # walls only ever list fluid neighbours
+        xij_w = nbl.displacement(scene, x[nf:, None, :], _gather(x, idx_w))
+        pw = wall_pair_geometry(kern, dim, h, idx_w, xij_w, n)
         feats = jnp.concatenate([p_f[:, None], rho_f[:, None], state.v[:nf]], axis=1)
         g = _gather(feats, jnp.where(fluid_mask, pw.j, nf))
         g_minus_a = params.body_force if scene.body_force else jnp.zeros((dim,), x.dtype)
@@ -119,28 +121,36 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     p = jnp.concatenate([p_f, p_w])
 
     # --- momentum for fluid targets ----------------------------------------------
+    # Per-particle columns gathered once; V = m / rho and 1 / rho are gathered
+    # rather than divided per pair (divisions dominated the pair arithmetic).
     v_f = state.v[:nf]
-    cols = [rho[:, None], p[:, None], m[:, None], jnp.concatenate([v_f, v_visc_w])]
+    vol = m / rho
+    cols = [rho[:, None], p[:, None], m[:, None], vol[:, None],
+            jnp.concatenate([v_f, v_visc_w])]
     if scene.transport_velocity:
-        a_tensor = rho_f[:, None, None] * v_f[:, :, None] * (state.vt[:nf] - v_f)[:, None, :]
-        a_all = jnp.concatenate([a_tensor, jnp.zeros((nw, dim, dim), x.dtype)])
-        cols.append(a_all.reshape(n, dim * dim))
+        dv_f = state.vt[:nf] - v_f  # v~ - v; zero on walls, so their A vanishes
+        cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), x.dtype)]))
     feats = _gather(jnp.concatenate(cols, axis=1), pf.j)
     rho_j = jnp.where(pf.mask, feats[..., 0], 1.0)  # never divide by a padded zero
-    p_j, m_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3:3 + dim]
+    p_j, m_j, vol_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3], feats[..., 4:4 + dim]
+    vol_f = vol[:nf]
 
+    # per-pair contributions of every active term, reduced once per output
     if scene.pressure_form == "adami":
-        dvdt = pressure_acceleration(pf, m_f, rho_f, p_f, m_j, rho_j, p_j)
+        acc = pressure_pair(pf, m_f, rho_f, p_f, vol_f, rho_j, p_j, vol_j)
     else:
-        dvdt = pressure_acceleration_monaghan(pf, rho_f, p_f, m_j, rho_j, p_j)
+        acc = pressure_monaghan_pair(pf, rho_f, p_f, m_j, rho_j, p_j)
     if scene.viscosity:
-        dvdt = dvdt + viscous_acceleration_morris(pf, h, params.nu, rho_f, v_f, m_j, rho_j, v_j)
-    dvtdt = jnp.zeros_like(dvdt)
+        acc = acc + viscous_morris_pair(pf, h, params.nu, rho_f, v_f, m_j, rho_j, v_j)
     if scene.transport_velocity:
-        a_j = feats[..., 3 + dim:].reshape(feats.shape[:2] + (dim, dim))
-        dvdt = dvdt + transport_stress_acceleration(pf, m_f, rho_f, a_tensor, m_j, rho_j, a_j)
-        dvtdt = transport_background_acceleration(pf, m_f, rho_f, m_j, rho_j,
-                                                  params.p_background)
+        dv_j = feats[..., 4 + dim:4 + 2 * dim]
+        acc = acc + transport_stress_pair(pf, m_f, rho_f, v_f, dv_f, vol_f, rho_j, v_j, dv_j,
+                                          vol_j)
+        dvtdt = jnp.sum(transport_background_pair(pf, m_f, vol_f, vol_j, params.p_background),
+                        axis=1)
+    dvdt = jnp.sum(acc, axis=1)
+    if not scene.transport_velocity:
+        dvtdt = jnp.zeros_like(dvdt)
     if scene.body_force:
         dvdt = dvdt + params.body_force
 

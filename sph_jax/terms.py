@@ -5,6 +5,15 @@ from a ``NeighbourList``; empty slots are masked. ``Pairs`` holds the geometry
 once per step and every term below consumes it. Neighbour quantities are passed
 as arrays gathered to ``(T, K, ...)``.
 
+Momentum terms come in two forms: ``*_pair`` returns the per-pair contribution
+``(T, K, dim)`` and ``*_acceleration`` its sum over neighbours ``(T, dim)``. The
+step adds the pair contributions of all active terms and reduces once.
+
+NOTE (profile, cavity nx = 50, 2 CPU cores): one reduction per term made XLA
+recompute the kernel polynomials inside every reduce fusion; summing pair
+contributions first and reducing once cut the force evaluation from ~6.7 ms to
+the figure in ``examples/speed.py``.
+
 Sign convention: ``xij = x_i - x_j``, ``grad_w = dW/dr * xij / r`` (gradient of
 W_ij with respect to x_i).
 """
@@ -20,8 +29,14 @@ from .kernels import Kernel
 __all__ = [
     "Pairs",
     "pair_geometry",
+    "wall_pair_geometry",
     "density_summation",
     "continuity_density_rate",
+    "pressure_pair",
+    "pressure_monaghan_pair",
+    "viscous_morris_pair",
+    "transport_background_pair",
+    "transport_stress_pair",
     "pressure_acceleration",
     "pressure_acceleration_monaghan",
     "viscous_acceleration_morris",
@@ -68,6 +83,17 @@ def pair_geometry(kernel: Kernel, dim: int, h, idx, xij, n: int) -> Pairs:
     return Pairs(j=idx, mask=mask, xij=xij, r=r, w=w, dw=dw, grad_w=grad_w)
 
 
+def wall_pair_geometry(kernel: Kernel, dim: int, h, idx, xij, n: int) -> Pairs:
+    """Like ``pair_geometry`` but kernel values only (wall rows need no gradients)."""
+    mask = idx < n
+    r2 = jnp.sum(xij * xij, axis=-1)
+    ok = mask & (r2 > 0)
+    r = jnp.sqrt(jnp.where(ok, r2, 1.0))
+    w = jnp.where(mask, kernel.w(jnp.where(ok, r, 0.0), h, dim), 0.0)
+    zero = jnp.zeros_like(r)
+    return Pairs(j=idx, mask=mask, xij=xij, r=r, w=w, dw=zero, grad_w=jnp.zeros_like(xij))
+
+
 def density_summation(pairs: Pairs, m_i, w0):
     """Number-density summation rho_i = m_i (W(0) + sum_j W_ij).
 
@@ -88,78 +114,91 @@ def continuity_density_rate(pairs: Pairs, v_i, v_j, m_j):
     return jnp.sum(m_j * jnp.sum(vij * pairs.grad_w, axis=-1), axis=1)
 
 
-def pressure_acceleration(pairs: Pairs, m_i, rho_i, p_i, m_j, rho_j, p_j):
-    """Adami, Hu & Adams 2013 eq. (8), pressure part:
+def pressure_pair(pairs: Pairs, m_i, rho_i, p_i, vol_i, rho_j, p_j, vol_j):
+    """Per-pair pressure acceleration, Adami, Hu & Adams 2013 eq. (8):
 
     a_i = -1/m_i sum_j (V_i^2 + V_j^2) p~_ij grad_i W_ij,
     p~_ij = (rho_j p_i + rho_i p_j) / (rho_i + rho_j),  V = m / rho.
 
     Conserves momentum pairwise; the density-weighted pressure keeps the wall
-    term consistent with the extrapolated wall pressure. Returns ``(T, dim)``.
+    term consistent with the extrapolated wall pressure.
+    Args: per-target ``(T,)`` m, rho, p, volume V; per-pair ``(T, K)`` rho_j, p_j, V_j.
+    Returns ``(T, K, dim)``.
     """
-    vi2 = (m_i / rho_i) ** 2
-    vj2 = (m_j / rho_j) ** 2
     ri = rho_i[:, None]
     pt = (rho_j * p_i[:, None] + ri * p_j) / (ri + rho_j)
-    coef = jnp.where(pairs.mask, (vi2[:, None] + vj2) * pt, 0.0)
-    return -jnp.sum(coef[..., None] * pairs.grad_w, axis=1) / m_i[:, None]
+    coef = jnp.where(pairs.mask, (vol_i[:, None] ** 2 + vol_j**2) * pt, 0.0)
+    return -(coef * (1.0 / m_i)[:, None])[..., None] * pairs.grad_w
 
 
-def pressure_acceleration_monaghan(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
-    """Symmetric form a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij.
+def pressure_monaghan_pair(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
+    """Per-pair symmetric pressure acceleration, Monaghan 1992 ARA&A 30:543 eq. (3.3):
 
-    Monaghan 1992 ARA&A 30:543 eq. (3.3). Returns ``(T, dim)``.
+    a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij.   Returns ``(T, K, dim)``.
     """
     coef = m_j * ((p_i / rho_i**2)[:, None] + p_j / rho_j**2)
-    coef = jnp.where(pairs.mask, coef, 0.0)
-    return -jnp.sum(coef[..., None] * pairs.grad_w, axis=1)
+    return -jnp.where(pairs.mask, coef, 0.0)[..., None] * pairs.grad_w
 
 
-def viscous_acceleration_morris(pairs: Pairs, h, nu, rho_i, v_i, m_j, rho_j, v_j):
-    """Laminar viscosity, Morris, Fox & Zhu 1997 JCP 136:214 eq. (8):
+def viscous_morris_pair(pairs: Pairs, h, nu, rho_i, v_i, m_j, rho_j, v_j):
+    """Per-pair laminar viscosity, Morris, Fox & Zhu 1997 JCP 136:214 eq. (8):
 
     a_i = sum_j m_j (mu_i + mu_j) / (rho_i rho_j) * (x_ij . grad_i W_ij)
-          / (r_ij^2 + 0.01 h^2) * (v_i - v_j),  mu = rho nu.
+          / (r_ij^2 + 0.01 h^2) * (v_i - v_j),  mu = rho nu,
 
-    Walls enter with the mirrored no-slip velocity (Adami 2012 eq. 23) in ``v_j``.
-    Returns ``(T, dim)``.
+    written as nu m_j (1/rho_i + 1/rho_j) (...) for constant nu. Walls enter with
+    the mirrored no-slip velocity (Adami 2012 eq. 23) in ``v_j``.
+    Returns ``(T, K, dim)``.
     """
-    mu_i = rho_i * nu
-    mu_j = rho_j * nu
     xdw = pairs.r * pairs.dw  # x_ij . grad W = r dW/dr
-    coef = m_j * (mu_i[:, None] + mu_j) / (rho_i[:, None] * rho_j) * xdw
-    coef = coef / (pairs.r**2 + 0.01 * h**2)
-    coef = jnp.where(pairs.mask, coef, 0.0)
-    vij = v_i[:, None, :] - v_j
-    return jnp.sum(coef[..., None] * vij, axis=1)
+    coef = nu * m_j * ((1.0 / rho_i)[:, None] + 1.0 / rho_j) * xdw
+    coef = jnp.where(pairs.mask, coef / (pairs.r**2 + 0.01 * h**2), 0.0)
+    return coef[..., None] * (v_i[:, None, :] - v_j)
 
 
-def transport_background_acceleration(pairs: Pairs, m_i, rho_i, m_j, rho_j, p_background):
-    """Background-pressure part of the transport velocity, Adami, Hu & Adams 2013 eq. (13):
+def transport_background_pair(pairs: Pairs, m_i, vol_i, vol_j, p_background):
+    """Per-pair background-pressure part of the transport velocity, Adami 2013 eq. (13):
 
     d v~_i / dt - d v_i / dt = -p_b / m_i sum_j (V_i^2 + V_j^2) grad_i W_ij.
 
     A uniform p_b has no net effect on momentum but pushes particles towards a
-    regular distribution. Returns ``(T, dim)``.
+    regular distribution. Returns ``(T, K, dim)``.
     """
-    vi2 = (m_i / rho_i) ** 2
-    vj2 = (m_j / rho_j) ** 2
-    coef = jnp.where(pairs.mask, vi2[:, None] + vj2, 0.0)
-    return -p_background * jnp.sum(coef[..., None] * pairs.grad_w, axis=1) / m_i[:, None]
+    coef = jnp.where(pairs.mask, vol_i[:, None] ** 2 + vol_j**2, 0.0)
+    return -(coef * (p_background / m_i)[:, None])[..., None] * pairs.grad_w
 
 
-def transport_stress_acceleration(pairs: Pairs, m_i, rho_i, a_i, m_j, rho_j, a_j):
-    """Extra stress of the transport-velocity formulation, Adami 2013 eq. (8), A part:
+def transport_stress_pair(pairs: Pairs, m_i, rho_i, v_i, dv_i, vol_i, rho_j, v_j, dv_j, vol_j):
+    """Per-pair extra stress of the transport-velocity formulation, Adami 2013 eq. (8):
 
     a_i = 1/m_i sum_j (V_i^2 + V_j^2) 1/2 (A_i + A_j) . grad_i W_ij,
-    A = rho v (v~ - v)  (tensor, eq. 4).
+    A = rho v (v~ - v)  (a rank-one tensor, eq. 4).
 
-    Args: a_i ``(T, dim, dim)``, a_j ``(T, K, dim, dim)`` (zero for walls).
-    Returns ``(T, dim)``.
+    Evaluated without forming A: (A . g) = rho v ((v~ - v) . g), so only vectors
+    are gathered. Args: v_i, dv_i = v~_i - v_i ``(T, dim)``; v_j, dv_j
+    ``(T, K, dim)`` (dv_j = 0 for walls). Returns ``(T, K, dim)``.
     """
-    vi2 = (m_i / rho_i) ** 2
-    vj2 = (m_j / rho_j) ** 2
-    coef = jnp.where(pairs.mask, vi2[:, None] + vj2, 0.0)
-    a_sum = 0.5 * (a_i[:, None] + a_j)
-    contrib = jnp.einsum("tkab,tkb->tka", a_sum, pairs.grad_w)
-    return jnp.sum(coef[..., None] * contrib, axis=1) / m_i[:, None]
+    coef = jnp.where(pairs.mask, vol_i[:, None] ** 2 + vol_j**2, 0.0) * (0.5 / m_i)[:, None]
+    di = jnp.sum(dv_i[:, None, :] * pairs.grad_w, axis=-1)  # (T, K)
+    dj = jnp.sum(dv_j * pairs.grad_w, axis=-1)
+    return coef[..., None] * ((rho_i[:, None] * di)[..., None] * v_i[:, None, :]
+                              + (rho_j * dj)[..., None] * v_j)
+
+
+def _summed(pair_fn):
+    """Per-particle version ``(T, dim)`` of a per-pair term: sum over neighbours."""
+
+    def per_particle(*args, **kwargs):
+        return jnp.sum(pair_fn(*args, **kwargs), axis=1)
+
+    per_particle.__name__ = pair_fn.__name__.replace("_pair", "_acceleration")
+    per_particle.__doc__ = (f"Sum over neighbours of ``{pair_fn.__name__}``, ``(T, dim)``.\n\n"
+                            + (pair_fn.__doc__ or ""))
+    return per_particle
+
+
+pressure_acceleration = _summed(pressure_pair)
+pressure_acceleration_monaghan = _summed(pressure_monaghan_pair)
+viscous_acceleration_morris = _summed(viscous_morris_pair)
+transport_background_acceleration = _summed(transport_background_pair)
+transport_stress_acceleration = _summed(transport_stress_pair)

@@ -12,27 +12,31 @@ from sph_jax.cases import cavity, poiseuille, taylor_green
 N = 6
 
 
-def _loss(scene, state, name):
+def _loss(scene, state):
     pts = jnp.asarray([[0.5, 0.25], [0.5, 0.75], [0.25, 0.5]])
 
-    def f(val, params):
-        p = eqx.tree_at(lambda q: getattr(q, name), params, val)
-        s, _ = sph_jax.simulate(scene, state, p, N)
-        return jnp.sum(sample_velocity(scene, s, p, pts) ** 2) + jnp.sum(s.v[:5] ** 2)
+    @jax.jit
+    def f(params):
+        s, _ = sph_jax.simulate(scene, state, params, N)
+        return jnp.sum(sample_velocity(scene, s, params, pts) ** 2) + jnp.sum(s.v[:5] ** 2)
 
     return f
 
 
 def test_grad_cavity_every_param_is_finite_and_matches_fd():
     scene, state, params = cavity.setup(re=100.0, nx=8)
+    state, _ = sph_jax.simulate(scene, state, params, 60)  # a developed flow to start from
+    f = _loss(scene, state)
+    g = jax.grad(f)(params)
     for name in ("h", "c0", "nu", "lid_velocity", "p_background", "dt"):
-        f = _loss(scene, state, name)
         x0 = getattr(params, name)
-        g = jax.grad(f)(x0, params)
         eps = 1e-6 * float(x0)
-        fd = (f(x0 + eps, params) - f(x0 - eps, params)) / (2 * eps)
-        assert np.isfinite(g), name
-        np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-9, err_msg=name)
+        up = eqx.tree_at(lambda q: getattr(q, name), params, x0 + eps)
+        dn = eqx.tree_at(lambda q: getattr(q, name), params, x0 - eps)
+        fd = (f(up) - f(dn)) / (2 * eps)
+        assert np.isfinite(getattr(g, name)), name
+        assert abs(float(fd)) > 1e-8, name  # the parameter does change the loss
+        np.testing.assert_allclose(getattr(g, name), fd, rtol=1e-4, atol=1e-9, err_msg=name)
 
 
 def test_grad_poiseuille_and_taylor_green_smoke():

@@ -25,36 +25,44 @@ def _poiseuille_errors(nx, times):
     return errs
 
 
-def test_poiseuille_short():
-    errs = _poiseuille_errors(10, [0.05, 0.1])
-    assert max(errs) < 0.03, errs
-
-
-@pytest.mark.slow
 def test_poiseuille_three_times_within_2_percent():
-    errs = _poiseuille_errors(20, [0.05, 0.1, 1.0])
+    errs = _poiseuille_errors(20, [0.05, 0.1, 1.0])  # start-up, mid-way, steady
     assert max(errs) < 0.02, errs
 
 
-def _tg_decay(nx, t_end, re=100.0):
-    scene, state, params = taylor_green.setup(re=re, nx=nx)
+@pytest.mark.slow
+def test_poiseuille_converges():
+    errs = _poiseuille_errors(40, [0.05, 0.1, 1.0])
+    assert max(errs) < 0.01, errs
+
+
+def _tg_decay(nx, t_end, re=100.0, **kw):
+    scene, state, params = taylor_green.setup(re=re, nx=nx, **kw)
     dt = float(params.dt)
     n_out = 10
     n = int(round(t_end / dt / n_out)) * n_out
     s, frames = sph_jax.simulate(
         scene, state, params, n, save_every=n // n_out,
-        save_fn=lambda st: (st.t, jnp.max(jnp.linalg.norm(st.v, axis=1))))
+        save_fn=lambda st: (st.t, taylor_green.decay_diagnostics(scene, st, params)))
     assert int(s.status) == 0
-    t, vmax = np.asarray(frames[0]), np.asarray(frames[1])
-    return np.abs(vmax / taylor_green.decay_factor(t, re) - 1.0)
+    exact = taylor_green.decay_factor(np.asarray(frames[0]), re)
+    return {k: np.abs(np.asarray(v) / exact - 1.0) for k, v in frames[1].items()}
 
 
 def test_taylor_green_short():
-    rel = _tg_decay(20, 0.2)
-    assert rel.max() < 0.05, rel
+    rel = _tg_decay(30, 0.3, relax_steps=300)
+    # nx = 30 errors: field max <= 3.2 %, mode <= 4.4 % (halving per doubling of nx)
+    assert rel["field_max"].max() < 0.05 and rel["mode_amplitude"].max() < 0.06, rel
+
+
+def test_taylor_green_lattice_start_buckles():
+    # documents why the default start is relaxed: from the perfect lattice the
+    # amplitude collapses near t = 0.15 (see cases/taylor_green.py)
+    rel = _tg_decay(20, 0.3, perturbation=0.0, relax_steps=0)
+    assert rel["mode_amplitude"].max() > 0.15
 
 
 @pytest.mark.slow
 def test_taylor_green_re100_within_3_percent_to_t1():
-    rel = _tg_decay(50, 1.0)
-    assert rel.max() < 0.03, rel
+    rel = _tg_decay(100, 1.0)
+    assert rel["field_max"].max() < 0.03 and rel["mode_amplitude"].max() < 0.03, rel

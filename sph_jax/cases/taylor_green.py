@@ -6,6 +6,16 @@
 
 with Re = U L / nu, L = 1. The maximum speed decays as exp(-8 pi^2 t / Re),
 the test of Adami, Hu & Adams 2013 sec. 3.2. No walls.
+
+NOTE: the default start is a randomly perturbed (0.3 dx) lattice relaxed by
+``runner.relax``, not the perfect lattice. From the perfect lattice the saddle
+points strain the lattice uniformly (by exp(2 pi t)); a uniformly strained
+lattice feels no background-pressure correction (sum_j grad W_ij = 0 by
+symmetry), the summation density of the anisotropic lattice is several percent
+wrong, and the lattice buckles near t = 0.15: the velocity amplitude drops by
+30-40 % at every resolution tried (20 to 100 per side). From the relaxed start
+the decay converges: at nx = 100 the maximum of the interpolated velocity field
+is within 1.3 % and the mode amplitude within 2.6 % of the exact decay to t = 1.
 """
 
 from __future__ import annotations
@@ -18,7 +28,7 @@ from ..step import stable_dt
 from ._lattice import grid_points, positive, positive_int
 from .cavity import _with_dt
 
-__all__ = ["setup", "analytic_velocity", "analytic_pressure", "decay_factor"]
+__all__ = ["setup", "analytic_velocity", "analytic_pressure", "decay_factor", "decay_diagnostics"]
 
 
 def decay_factor(t, re):
@@ -45,12 +55,15 @@ def analytic_velocity(x, t, re, u0=1.0):
 def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor: float = 1.0,
           c0_factor: float = 10.0, pb_factor: float = 1.0, cfl: float = 0.9,
           rho0: float = 1.0, u0: float = 1.0, transport_velocity: bool = True,
-          density: str = "summation", perturbation: float = 0.0, seed: int = 0):
+          density: str = "summation", perturbation: float = 0.3, relax_steps: int = 1000,
+          seed: int = 0):
     """Scene, state and params of the periodic Taylor-Green vortex.
 
     Args:
       re: Reynolds number u0 L / nu; nx: particles per side.
       perturbation: random displacement of the initial lattice, in units of dx.
+      relax_steps: steps of ``sph_jax.runner.relax`` applied to the (perturbed)
+        lattice before the exact velocity is imposed at the relaxed positions.
     """
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
@@ -73,9 +86,40 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
     params = Params(h=h, c0=c0, nu=u0 / re, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2)
     params = _with_dt(params, stable_dt(scene, params, u0, cfl=cfl))
+    if relax_steps:
+        from ..runner import relax
+
+        blank = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
+                             m=np.full(n, rho0 * dx * dx), kind=np.full(n, Kind.FLUID))
+        x = np.asarray(relax(scene, blank, params, int(relax_steps)).x)
     v = analytic_velocity(x, 0.0, re, u0)
     # exact pressure through the linear EOS (used as is by the continuity scheme)
     p = analytic_pressure(x, 0.0, re, u0, rho0)
     state = State.create(x=x, v=v, rho=rho0 + p / c0**2, m=np.full(n, rho0 * dx * dx),
                          kind=np.full(n, Kind.FLUID), p=p)
     return scene, state, params
+
+
+def decay_diagnostics(scene, state, params, n_grid: int = 64):
+    """Three measures of the velocity amplitude of a Taylor-Green state (jnp scalars).
+
+    * ``particle_max``: max |v| over particles (includes particle-scale noise);
+    * ``field_max``: max |v| of the Shepard-interpolated velocity field on an
+      ``n_grid^2`` grid (the maximum of the resolved flow field);
+    * ``mode_amplitude``: least-squares amplitude of the Taylor-Green mode.
+    Each equals exp(-8 pi^2 t / Re) u0 for the exact solution.
+    """
+    import jax.numpy as jnp
+
+    from ..analysis import sample_velocity
+
+    x, v = state.x, state.v
+    tau = 2.0 * jnp.pi
+    shape = jnp.stack([-jnp.cos(tau * x[:, 0]) * jnp.sin(tau * x[:, 1]),
+                       jnp.sin(tau * x[:, 0]) * jnp.cos(tau * x[:, 1])], 1)
+    g = (jnp.arange(n_grid) + 0.5) / n_grid
+    pts = jnp.stack(jnp.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    field = sample_velocity(scene, state, params, pts, walls=False)
+    return {"particle_max": jnp.max(jnp.linalg.norm(v, axis=1)),
+            "field_max": jnp.max(jnp.linalg.norm(field, axis=1)),
+            "mode_amplitude": jnp.sum(v * shape) / jnp.sum(shape * shape)}
