@@ -38,6 +38,7 @@ if __name__ == "__main__":
     for r in rows:
         print(f"nx = {r['nx']:4d}  N = {r['n_particles']:6d}  {r['steps_per_s']:8.1f} steps/s  "
               f"{r['particle_steps_per_s'] / 1e6:6.3f} M particle-steps/s "
-              f"({r['fluid_particle_steps_per_s'] / 1e6:.3f} M fluid)  [{r['device']}, {r['dtype']}]")
+              f"({r['fluid_particle_steps_per_s'] / 1e6:.3f} M fluid) "
+              f"[{r['device']}, {r['dtype']}]")
     with open("speed.json", "w") as fh:
         json.dump(rows, fh, indent=2)

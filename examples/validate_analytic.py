@@ -8,7 +8,6 @@ import argparse
 import json
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 import sph_jax

@@ -2,14 +2,22 @@
 
 from . import _xla
 
-_xla.configure()  # before anything starts a JAX backend  # noqa: E402
+_xla.configure()  # before anything starts a JAX backend
 
-from . import cases, kernels, neighbours  # noqa: E402
-from .core import Kind as Kind, Params as Params, Scene as Scene, State as State
-from .core import Status as Status, describe_status as describe_status
-from .runner import RunResult as RunResult, run as run, simulate as simulate
-from .runner import SimulationError as SimulationError, kinetic_energy as kinetic_energy
-from .step import make_step as make_step, stable_dt as stable_dt
+from . import cases, kernels, neighbours
+from .core import Kind as Kind
+from .core import Params as Params
+from .core import Scene as Scene
+from .core import State as State
+from .core import Status as Status
+from .core import describe_status as describe_status
+from .runner import RunResult as RunResult
+from .runner import SimulationError as SimulationError
+from .runner import kinetic_energy as kinetic_energy
+from .runner import run as run
+from .runner import simulate as simulate
+from .step import make_step as make_step
+from .step import stable_dt as stable_dt
 
 __all__ = [
     "cases", "kernels", "neighbours", "Kind", "Params", "Scene", "State", "Status",

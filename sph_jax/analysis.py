@@ -155,7 +155,7 @@ def stagnation_point(scene, states, params, guess, *, iters=12):
     return np.asarray(p) if ok else np.asarray(g0)
 
 
-def profile_errors(pos, ref, own):
+def profile_errors(ref, own):
     """RMS and max abs difference over the finite reference values."""
     ok = np.isfinite(ref)
     d = np.asarray(own)[ok] - np.asarray(ref)[ok]
@@ -183,7 +183,7 @@ def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n
         u, v = u / lid_velocity, v / lid_velocity
         out[name] = {"y": ys, "u_ref": ur, "u": u, "x": xs, "v_ref": vr, "v": v}
         for comp, r, o in (("u", ur, u), ("v", vr, v)):
-            e = profile_errors(None, r, o)
+            e = profile_errors(r, o)
             errors[f"{name}_{comp}_rms"] = e["rms"]
             errors[f"{name}_{comp}_max"] = e["max"]
     g, ug, vg = velocity_grid(scene, states, params, n_grid, length=length)

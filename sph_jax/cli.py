@@ -8,7 +8,6 @@ Runs the lid-driven cavity to steady state and writes ``summary.json``,
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -57,8 +56,9 @@ def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, ste
         "re": re, "nx": nx, "scheme": scheme, "kernel": scene.kernel,
         "n_fluid": scene.n_fluid, "n_wall": scene.n_wall + scene.n_moving,
         "dt": dt, "n_steps": n_steps, "t_end": t_last, "compile_s": res.compile_s,
+        "compile_note": "wall time of the first chunk, compilation included",
         "run_s": res.run_s, "wall_s": wall,
-        "steps_per_s": (n_steps - chunk) / res.run_s if res.run_s > 0 else math.nan,
+        "steps_per_s": res.steps_per_s,
         "steady": res.steady, "failed": res.failed, "message": res.message,
         "averaged_frames": len(frames), "average_time": average_time,
         "vortex_centre": list(a["vortex_centre"]), "psi_min": a["psi_min"],

@@ -186,7 +186,7 @@ class Scene:
             for lo, hi in zip(self.box_lo, self.box_hi)
         )
 
-    def replace(self, **kw) -> "Scene":
+    def replace(self, **kw) -> Scene:
         return dataclasses.replace(self, **kw)
 
 
@@ -263,7 +263,7 @@ class State(eqx.Module):
     fail_step: Array
 
     @staticmethod
-    def create(x, v, rho, m, kind, p=None) -> "State":
+    def create(x, v, rho, m, kind, p=None) -> State:
         """A state at t = 0 with zero rates; arrays are validated for shape."""
         x = _as_float(x)
         n, dim = x.shape

@@ -26,7 +26,7 @@ def _rows(name):
     return list(csv.DictReader(lines))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def ghia(re: int) -> dict:
     """Ghia et al. 1982 at ``re``: ``{"u": (y, u), "v": (x, v)}`` numpy arrays, sorted."""
     if int(re) not in GHIA_RES:
@@ -47,7 +47,7 @@ def ghia(re: int) -> dict:
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def botella_peyret(re: int = 1000) -> dict:
     """Botella & Peyret 1998 at Re = 1000: ``{"u": (y, u), "v": (x, v)}``."""
     if int(re) != 1000:

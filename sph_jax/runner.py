@@ -18,7 +18,7 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -157,7 +157,13 @@ class RunResult:
     message: str
     compile_s: float
     run_s: float
+    timed_steps: int = 0
     n_reallocations: int = 0
+
+    @property
+    def steps_per_s(self) -> float:
+        """Steps per second after compilation (chunks after the first compiled one)."""
+        return self.timed_steps / self.run_s if self.run_s > 0 else float("nan")
 
 
 def run(scene: Scene, state: State, params: Params, *, t_end: float | None = None,
@@ -170,8 +176,14 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     Steady state: after each chunk the relative rate of change of the kinetic
     energy between the means of the last ``steady_chunks`` chunks and of the
     ``steady_chunks`` before them, |dE/dt| / E [1/time], is compared with
-    ``steady_tol``; below it (and t >= t_min) the run stops. Frames (every ``save_every`` steps, which must divide
-    ``chunk_steps``) are kept up to the failure, if any.
+    ``steady_tol``; below it (and t >= t_min) the run stops.
+
+    Frames (every ``save_every`` steps, which must divide ``chunk_steps``; the
+    step count is rounded up to a multiple of it) are kept up to a failure.
+    On neighbour overflow the scene's capacities grow by 1.5x and the chunk is
+    rerun from its start state (a recompile); any other failure stops the run
+    with ``message`` naming the step and the cause (``throw=True`` raises
+    ``SimulationError`` carrying the partial result instead).
     """
     if (t_end is None) == (n_steps is None):
         raise ValueError("give exactly one of t_end or n_steps")
@@ -183,16 +195,18 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
         raise ValueError(f"chunk_steps must be >= 1, got chunk_steps={chunk_steps}")
     if save_every is not None and chunk_steps % save_every:
         raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
+    if save_every is not None:  # every chunk, the last included, then saves its frames
+        total = int(math.ceil(total / save_every)) * save_every
     bar = _progress(total, progress)
     frames, times, energies = [], [], []
     done, n_realloc = 0, 0
     steady, failed, message = False, False, "completed"
-    compile_s, run_s = 0.0, 0.0
+    compile_s, run_s, timed = 0.0, 0.0, 0
     fresh = True
     first = True
     while done < total:
         k = min(chunk_steps, total - done)
-        se = save_every if (save_every is not None and k % save_every == 0) else None
+        se = save_every
         t0 = time.perf_counter()
         new, fr = simulate(scene, state, params, k, save_every=se, fresh=fresh)
         new = jax.block_until_ready(new)
@@ -201,10 +215,12 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
             compile_s, first = elapsed, False
         else:
             run_s += elapsed
+            timed += k
         code = int(new.status)
         if code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW):
             if n_realloc >= max_reallocations:
-                failed, message = True, f"neighbour buffers still overflow after {n_realloc} reallocations"
+                failed = True
+                message = f"neighbour buffers still overflow after {n_realloc} reallocations"
                 break
             scene = _grow(scene, code)
             n_realloc += 1
@@ -237,7 +253,7 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     result = RunResult(state=state, scene=scene, frames=frames, times=times,
                        kinetic_energy=energies, n_steps=int(state.step), steady=steady,
                        failed=failed, message=message, compile_s=compile_s, run_s=run_s,
-                       n_reallocations=n_realloc)
+                       timed_steps=timed, n_reallocations=n_realloc)
     if failed and throw:
         raise SimulationError(message, result)
     return result

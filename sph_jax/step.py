@@ -19,6 +19,7 @@ With ``transport_velocity=False`` it is plain velocity Verlet (v~ = v).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -192,7 +193,10 @@ def _wrap(scene: Scene, x):
 
 
 def make_step(scene: Scene):
-    """``step((state, nl), params) -> (state, nl)``; a failed state is frozen."""
+    """``step((state, nl), params) -> (state, nl)`` (jitted); a failed state is frozen.
+
+    The returned function is pure: differentiate or vmap it in ``params``.
+    """
     nf = scene.n_fluid
 
     def step(carry, params: Params):
@@ -228,12 +232,13 @@ def make_step(scene: Scene):
         out = _set(out, status=status, fail_step=fail_step)
         return out, new_nl
 
-    return step
+    # NOTE: jitted so that eager use (e.g. jax.vmap(step) outside jit) runs as one
+    # program: op-by-op vmap of this step segfaults in jaxlib 0.10.2 on CPU.
+    # Inside simulate's scan the nested jit is inlined.
+    return jax.jit(step)
 
 
 def _set(state: State, **kw) -> State:
-    import equinox as eqx
-
     names = tuple(kw)
     return eqx.tree_at(lambda s: tuple(getattr(s, k) for k in names), state,
                        tuple(kw[k] for k in names))

@@ -1,10 +1,4 @@
 import jax
-import pytest
 
 # float64 for finite-difference checks and tight comparisons (equinox / diffrax style)
 jax.config.update("jax_enable_x64", True)
-
-
-@pytest.fixture
-def x64():
-    return True

@@ -72,3 +72,27 @@ def test_frames_and_checkpoint_agree_with_plain_scan():
     gb = jax.grad(lambda p: jnp.sum(
         sph_jax.simulate(scene, state, p, 6, checkpoint=True)[0].v ** 2))(params)
     np.testing.assert_allclose(ga.nu, gb.nu, rtol=1e-10)
+
+
+def test_grad_and_vmap_of_step_and_relax():
+    scene, state, params = taylor_green.setup(re=100.0, nx=12, relax_steps=0)
+    carry = sph_jax.runner.initialise(scene, state, params)
+    step = sph_jax.make_step(scene)
+
+    def one_step(p):
+        return jnp.sum(step(carry, p)[0].v ** 2)
+
+    def relaxed(p):
+        return jnp.sum(sph_jax.runner.relax(scene, state, p, 5).x ** 2)
+
+    for f in (one_step, relaxed):
+        g = jax.grad(f)(params)
+        assert all(np.all(np.isfinite(x)) for x in jax.tree_util.tree_leaves(g))
+    hs = jnp.asarray([0.9, 1.0, 1.1]) * params.h
+    axes = eqx.tree_at(lambda p: p.h, jax.tree_util.tree_map(lambda _: None, params), 0,
+                       is_leaf=lambda x: x is None)
+    batch = eqx.tree_at(lambda p: p.h, params, hs)
+    for f in (one_step, relaxed):
+        out = jax.vmap(f, in_axes=(axes,))(batch)
+        ref = [f(eqx.tree_at(lambda p: p.h, params, h)) for h in hs]
+        np.testing.assert_allclose(out, ref, rtol=1e-10)

@@ -67,7 +67,7 @@ def test_cli_writes_every_output(tmp_path):
         assert z[k].shape == ()
     import meshio
 
-    first = sorted(os.listdir(out / "vtk"))[0]
+    first = sorted(f for f in os.listdir(out / "vtk") if f.endswith(".vtu"))[0]
     m = meshio.read(out / "vtk" / first)
     assert m.points.shape[0] == z["x"].shape[0] and "velocity" in m.point_data
 

@@ -1,6 +1,5 @@
 """Analytic flows: Poiseuille start-up (Morris et al. 1997) and Taylor-Green decay."""
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 

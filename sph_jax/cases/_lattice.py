@@ -28,6 +28,14 @@ def wall_layers(kernel: str, h: float, dx: float) -> int:
     return int(math.ceil(get_kernel(kernel).support * h / dx - 1e-9))
 
 
+def with_dt(params, dt: float):
+    """``params`` with the time step replaced (same dtype)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    return eqx.tree_at(lambda p: p.dt, params, jnp.asarray(dt, params.h.dtype))
+
+
 def grid_points(counts, dx, offset):
     """Cell-centred lattice ``(prod(counts), dim)``: x_i = offset + (i + 1/2) dx."""
     axes = [offset[d] + (np.arange(c) + 0.5) * dx for d, c in enumerate(counts)]

@@ -18,7 +18,7 @@ import numpy as np
 from .. import neighbours as nbl
 from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
-from ._lattice import grid_points, positive, positive_int, wall_layers
+from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "GHIA_VORTEX_RE100"]
 
@@ -86,14 +86,7 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2,
     )
-    params = _with_dt(params, stable_dt(scene, params, lid_velocity, cfl=cfl))
+    params = with_dt(params, stable_dt(scene, params, lid_velocity, cfl=cfl))
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)
     return scene, state, params
-
-
-def _with_dt(params: Params, dt: float) -> Params:
-    import equinox as eqx
-    import jax.numpy as jnp
-
-    return eqx.tree_at(lambda p: p.dt, params, jnp.asarray(dt, params.h.dtype))

@@ -18,8 +18,7 @@ import numpy as np
 from .. import neighbours as nbl
 from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
-from ._lattice import grid_points, positive, positive_int, wall_layers
-from .cavity import _with_dt
+from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "analytic_velocity"]
 
@@ -77,7 +76,7 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     params = Params(h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.array([force, 0.0]),
                     p_background=pb_factor * rho0 * c0**2 if transport_velocity else 0.0)
-    params = _with_dt(params, stable_dt(scene, params, u_max, cfl=cfl))
+    params = with_dt(params, stable_dt(scene, params, u_max, cfl=cfl))
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)
     return scene, state, params

@@ -25,8 +25,7 @@ import numpy as np
 from .. import neighbours as nbl
 from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
-from ._lattice import grid_points, positive, positive_int
-from .cavity import _with_dt
+from ._lattice import grid_points, positive, positive_int, with_dt
 
 __all__ = ["setup", "analytic_velocity", "analytic_pressure", "decay_factor", "decay_diagnostics"]
 
@@ -85,7 +84,7 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
     scene = nbl.allocate(scene, x)
     params = Params(h=h, c0=c0, nu=u0 / re, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2)
-    params = _with_dt(params, stable_dt(scene, params, u0, cfl=cfl))
+    params = with_dt(params, stable_dt(scene, params, u0, cfl=cfl))
     if relax_steps:
         from ..runner import relax
 
