@@ -86,3 +86,30 @@ def test_cavity_re100_matches_ghia(nx, tmp_path):
     e = s["errors"]
     assert e["ghia_u_rms"] <= 0.008 and e["ghia_v_rms"] <= 0.010, e
     assert e["vortex_distance"] <= 0.010, e
+
+
+def test_physical_units_are_dynamically_similar():
+    """Water in a 1 mm cavity at U = 0.1 m/s (Re = 100) is the unit cavity, rescaled."""
+    sc1, st1, p1 = cavity.setup(re=100.0, nx=10)
+    sc2, st2, p2 = cavity.setup(re=100.0, nx=10, length=1e-3, lid_velocity=0.1, rho0=1000.0)
+    assert abs(float(p2.nu) - 1e-6) < 1e-18
+    a, _ = sph_jax.simulate(sc1, st1, p1, 50)
+    b, _ = sph_jax.simulate(sc2, st2, p2, 50)
+    np.testing.assert_allclose(np.asarray(b.x) / 1e-3, a.x, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(b.v) / 0.1, a.v, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(b.p) / (1000.0 * 0.1**2), a.p, atol=1e-8)
+
+
+def test_reference_data():
+    from sph_jax import references
+
+    g = references.ghia(3200)
+    y, u = g["u"]
+    assert np.isnan(u[np.isclose(y, 0.4531)]).all()  # misprint masked
+    assert np.isnan(references.ghia(10000)["u"][1][np.isclose(y, 0.5)]).all()
+    assert np.isfinite(references.ghia(100)["u"][1]).all()
+    bp = references.botella_peyret(1000)
+    assert bp["u"][0][0] == 0.0 and bp["u"][1][-1] == 1.0
+    assert set(references.reference_profiles(1000)) == {"ghia", "botella"}
+    with pytest.raises(ValueError, match="re"):
+        references.ghia(150)

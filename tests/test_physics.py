@@ -7,8 +7,8 @@ import sph_jax
 from sph_jax.cases import poiseuille, taylor_green
 
 
-def _poiseuille_errors(nx, times):
-    scene, state, params = poiseuille.setup(nu=1.0, u_max=1.0, nx=nx)
+def _poiseuille_errors(nx, times, **kw):
+    scene, state, params = poiseuille.setup(nu=1.0, u_max=1.0, nx=nx, **kw)
     dt = float(params.dt)
     force = float(params.body_force[0])
     errs, fresh, s = [], True, state
@@ -26,6 +26,13 @@ def _poiseuille_errors(nx, times):
 
 def test_poiseuille_three_times_within_2_percent():
     errs = _poiseuille_errors(20, [0.05, 0.1, 1.0])  # start-up, mid-way, steady
+    assert max(errs) < 0.02, errs
+
+
+@pytest.mark.parametrize("kw", [dict(density="continuity"), dict(pressure_form="monaghan"),
+                                dict(transport_velocity=True)], ids=str)
+def test_poiseuille_other_scheme_options(kw):
+    errs = _poiseuille_errors(20, [0.1, 1.0], **kw)
     assert max(errs) < 0.02, errs
 
 

@@ -37,7 +37,7 @@ def analytic_velocity(y, t, *, nu, force, width=1.0, n_terms=200):
 def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "quintic",
           h_factor: float = 1.0, c0_factor: float = 10.0, cfl: float = 0.9, width: float = 1.0,
           rho0: float = 1.0, length_factor: float = 0.5, transport_velocity: bool = False,
-          pb_factor: float = 1.0):
+          pb_factor: float = 1.0, density: str = "summation", pressure_form: str = "adami"):
     """Scene, state and params of the channel.
 
     Args:
@@ -71,6 +71,7 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
         periodic=(True, False), kernel=kernel, h_max=h, skin=0.3 * dx,
         viscosity=True, transport_velocity=transport_velocity, body_force=True,
         wall_model="adami", gamma=1.0, fluid_lo=(0.0, 0.0), fluid_hi=(nl * dx, width),
+        density=density, pressure_form=pressure_form,
     )
     scene = nbl.allocate(scene, x)
     params = Params(h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=0.0, dt=1.0,
