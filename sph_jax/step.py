@@ -122,8 +122,8 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     p = jnp.concatenate([p_f, p_w])
 
     # --- momentum for fluid targets ----------------------------------------------
-    # Per-particle columns gathered once; V = m / rho and 1 / rho are gathered
-    # rather than divided per pair (divisions dominated the pair arithmetic).
+    # Per-particle columns gathered once; the volume V = m / rho is gathered rather
+    # than divided per pair (divisions dominated the pair arithmetic).
     v_f = state.v[:nf]
     vol = m / rho
     cols = [rho[:, None], p[:, None], m[:, None], vol[:, None],
