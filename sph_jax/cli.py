@@ -12,7 +12,30 @@ import os
 import sys
 import time
 
-__all__ = ["main", "run_cavity"]
+import jax
+
+__all__ = ["main", "run_cavity", "run_cavity_sweep", "sweep_times", "sweep_sound_speed"]
+
+
+def sweep_sound_speed(re, nx, c0_factor=10.0, delta=0.01, h_factor=1.0):
+    """c0 / U for the cavity at ``re`` and ``nx`` (U = L = 1):
+
+    max(c0_factor, sqrt(nu / delta), 2 nu / h). The second term is Morris, Fox &
+    Zhu 1997's viscous condition c0^2 >~ nu U / (L delta); the third raises c0
+    until the acoustic time step 0.25 h / c0 meets the viscous one 0.125 h^2 / nu,
+    which costs no extra steps. Below Re ~ 10 the lid-corner shear needs it:
+    at Re = 1 with c0 = 10 U fluid went through the walls (nx = 12 and 40).
+    """
+    nu = 1.0 / re
+    h = h_factor / nx
+    return max(c0_factor, (nu / delta) ** 0.5, 2.0 * nu / h)
+
+
+def sweep_times(re, t_end=40.0, t_min=10.0):
+    """Per-member (t_end, t_min) in L/U: the flow settles in ~ a diffusion time Re L/U
+    at low Re and in ~10 L/U at Re = 100, so t_end = min(t_end, 2 Re + 1),
+    t_min = min(t_min, Re / 2)."""
+    return min(t_end, 2.0 * re + 1.0), min(t_min, 0.5 * re)
 
 
 def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, steady_tol=0.01,
@@ -79,6 +102,79 @@ def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, ste
     return summary
 
 
+def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_end=40.0,
+                     t_min=10.0, steady_tol=0.01, average_time=5.0, mode="vmap",
+                     progress=True, **setup_options):
+    """One batched run of the cavity at several Reynolds numbers; writes every output."""
+    import numpy as np
+
+    from . import io, plotting
+    from .analysis import analyse_cavity
+    from .cases import cavity
+    from .sweeps import run_sweep, stack_params
+
+    os.makedirs(out, exist_ok=True)
+    members = []
+    for re in res:
+        opts = dict(setup_options)
+        opts.setdefault("c0_factor", sweep_sound_speed(re, nx))
+        members.append(cavity.setup(re=re, nx=nx, **opts))
+    scene, state = members[0][0], members[0][1]
+    params = stack_params([m[2] for m in members])
+    dts = np.asarray(params.dt)
+    times = [sweep_times(re, t_end, t_min) for re in res]
+    # one chunk ~ a tenth of the shortest member's run, frames every chunk / 10
+    chunk = int(max(100, min(2000, round(min(t for t, _ in times) / dts.max() / 10 / 10) * 10)))
+    save_every = chunk // 10
+    print(f"cavity sweep Re = {list(res)}, nx = {nx}: {len(res)} members, "
+          f"{scene.n} particles each, dt = {[f'{d:.3g}' for d in dts]}, mode {mode}")
+    t0 = time.perf_counter()
+    r = run_sweep(scene, state, params, t_end=[t for t, _ in times],
+                  t_min=[m for _, m in times], chunk_steps=chunk, save_every=save_every,
+                  steady_tol=[steady_tol / min(1.0, re) for re in res], mode=mode,
+                  progress=progress)
+    wall = time.perf_counter() - t0
+    rows, analyses = [], []
+    for k, re in enumerate(res):
+        pk = jax.tree_util.tree_map(lambda a: a[k], params)
+        info = r.members[k]
+        frames = [f for f in r.frames[k] if float(f.t) >= info["t"] - min(average_time,
+                                                                             0.5 * info["t"])]
+        frames = frames or [r.member_state(k)]
+        a = analyse_cavity(r.scene, frames, pk, re=re, n_grid=81)
+        analyses.append(a)
+        row = {"re": re, "c0": float(pk.c0), "dt": float(pk.dt), "n_steps": info["n_steps"],
+               "t_end": info["t"], "steady": info["steady"], "failed": info["failed"],
+               "message": info["message"], "vortex_centre": list(a["vortex_centre"]),
+               "psi_min": a["psi_min"], "errors": a["errors"]}
+        rows.append(row)
+        io.write_json(os.path.join(out, f"summary_re{re:g}.json"), row)
+    combined = {"nx": nx, "mode": mode, "n_devices": r.n_devices, "compile_s": r.compile_s,
+                "run_s": r.run_s, "wall_s": wall, "batch_steps": r.timed_steps, "members": rows}
+    io.write_json(os.path.join(out, "sweep.json"), combined)
+    with open(os.path.join(out, "sweep_table.md"), "w") as fh:
+        fh.write("| Re | c0 | dt | steps | t_end | steady | failed | x_c | y_c | psi_min | "
+                 "ghia u RMS | ghia v RMS | botella u RMS | botella v RMS |\n")
+        fh.write("|" + "---|" * 14 + "\n")
+        for w in rows:
+            e = w["errors"]
+            cells = [f"{e[k]:.4f}" if k in e else "-" for k in
+                     ("ghia_u_rms", "ghia_v_rms", "botella_u_rms", "botella_v_rms")]
+            fh.write(f"| {w['re']:g} | {w['c0']:.3g} | {w['dt']:.3g} | {w['n_steps']} | "
+                     f"{w['t_end']:.4g} | {w['steady']} | {w['failed']} | "
+                     f"{w['vortex_centre'][0]:.4f} | "
+                     f"{w['vortex_centre'][1]:.4f} | {w['psi_min']:.5f} | "
+                     + " | ".join(cells) + " |\n")
+    plotting.plot_sweep_centrelines(os.path.join(out, "centrelines.png"), analyses, res)
+    print(open(os.path.join(out, "sweep_table.md")).read())
+    for w in rows:
+        if w["failed"]:
+            print(f"Re = {w['re']:g}: {w['message']}")
+    print(f"batch: compile {r.compile_s:.1f} s, run {r.run_s:.1f} s, wall {wall:.1f} s, "
+          f"{r.n_devices} device(s)")
+    return combined
+
+
 def _print_table(s):
     e = s["errors"]
     print(f"\n{'quantity':<28}{'value':>12}")
@@ -113,7 +209,23 @@ def main(argv=None):
     c.add_argument("--vtk", action="store_true", help="write a ParaView series (vtk/frame.pvd)")
     c.add_argument("--x64", action="store_true", help="run in float64")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w = sub.add_parser("sweep", help="several Reynolds numbers in one batched run")
+    w.add_argument("--re", type=float, nargs="+", default=[0.1, 1.0, 10.0, 100.0])
+    w.add_argument("--nx", type=int, default=40)
+    w.add_argument("--out", default="sweep_out")
+    w.add_argument("--mode", default="vmap", choices=["vmap", "map"])
+    w.add_argument("--t-end", type=float, default=40.0)
+    w.add_argument("--t-min", type=float, default=10.0)
+    w.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.command == "sweep":
+        try:
+            run_cavity_sweep(res=tuple(args.re), nx=args.nx, out=args.out, t_end=args.t_end,
+                             t_min=args.t_min, mode=args.mode, progress=not args.no_progress)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        return 0
     if args.command == "cavity":
         opts = {k: v for k, v in (("kernel", args.kernel), ("h_factor", args.h_factor),
                                   ("c0_factor", args.c0_factor)) if v is not None}

@@ -33,7 +33,8 @@ from jax import Array
 
 from .core import Scene, Status
 
-__all__ = ["NeighbourList", "allocate", "build", "update", "brute_force_pairs", "displacement"]
+__all__ = ["NeighbourList", "allocate", "build", "update", "needs_rebuild", "brute_force_pairs",
+           "displacement"]
 
 
 class NeighbourList(eqx.Module):
@@ -131,14 +132,18 @@ def _compact(scene, cand, mask, x, cell_overflow, n_builds):
     return NeighbourList(idx=idx, x_ref=x, status=status, n_builds=nb + 1)
 
 
-def update(scene: Scene, nl: NeighbourList, x: Array) -> NeighbourList:
-    """Reuse ``nl`` while every particle moved less than ``skin / 2``; else rebuild."""
+def needs_rebuild(scene: Scene, nl: NeighbourList, x: Array) -> Array:
+    """True when some particle moved ``>= skin / 2`` since ``nl`` was built."""
     xs = jax.lax.stop_gradient(x)
     moved = jnp.sum(displacement(scene, xs, nl.x_ref) ** 2, axis=-1)
-    need = jnp.max(moved) >= (0.5 * scene.skin) ** 2
+    return jnp.max(moved) >= (0.5 * scene.skin) ** 2
+
+
+def update(scene: Scene, nl: NeighbourList, x: Array) -> NeighbourList:
+    """Reuse ``nl`` while every particle moved less than ``skin / 2``; else rebuild."""
     return jax.lax.cond(
-        need,
-        lambda: build(scene, xs, nl.n_builds),
+        needs_rebuild(scene, nl, x),
+        lambda: build(scene, x, nl.n_builds),
         lambda: nl,
     )
 

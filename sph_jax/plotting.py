@@ -63,3 +63,24 @@ def plot_kinetic_energy(path, times, energies):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_sweep_centrelines(path, analyses, res):
+    """Centrelines of every member of a sweep in one figure (references as markers)."""
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for k, (a, re) in enumerate(zip(analyses, res)):
+        f = a["fine"]
+        ax[0].plot(f["u"], f["s"], "-", color=f"C{k}", label=f"Re = {re:g}")
+        ax[1].plot(f["s"], f["v"], "-", color=f"C{k}", label=f"Re = {re:g}")
+        if "ghia" in a:
+            g = a["ghia"]
+            ax[0].plot(g["u_ref"], g["y"], "o", mfc="none", color=f"C{k}")
+            ax[1].plot(g["x"], g["v_ref"], "o", mfc="none", color=f"C{k}")
+    ax[0].set(xlabel="u / U", ylabel="y / L", title="u on x = 0.5 (o: Ghia 1982)")
+    ax[1].set(xlabel="x / L", ylabel="v / U", title="v on y = 0.5")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -41,7 +41,8 @@ from .terms import (
     wall_pair_geometry,
 )
 
-__all__ = ["make_step", "evaluate_rates", "stable_dt", "wall_velocity", "check_status"]
+__all__ = ["make_step", "drift", "complete", "evaluate_rates", "stable_dt", "wall_velocity",
+           "check_status"]
 
 
 def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0) -> float:
@@ -192,45 +193,61 @@ def _wrap(scene: Scene, x):
     return jnp.where(np.asarray(scene.periodic), lo + jnp.mod(x - lo, length), x)
 
 
+def drift(scene: Scene, state: State, params: Params):
+    """First half of a step: half kick, transport velocity, drift of the fluid.
+
+    Returns ``(mid, rho_half)``: the state at the new positions with half-step
+    velocities, and the half-step fluid density (``None`` for summation).
+    """
+    nf = scene.n_fluid
+    dt = params.dt
+    v_half = state.v[:nf] + 0.5 * dt * state.dvdt[:nf]
+    if scene.transport_velocity:
+        vt_half = v_half + 0.5 * dt * state.dvtdt[:nf]
+    else:
+        vt_half = v_half
+    x_f = _wrap(scene, state.x[:nf] + dt * vt_half)
+    rho_half = None
+    if scene.density == "continuity":
+        rho_half = state.rho[:nf] + 0.5 * dt * state.drhodt[:nf]
+    mid = _set(state, x=jnp.concatenate([x_f, state.x[nf:]]), v=state.v.at[:nf].set(v_half),
+               vt=state.vt.at[:nf].set(vt_half))
+    return mid, rho_half
+
+
+def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_half=None):
+    """Second half of a step: rates at the new positions, final kick, checks.
+
+    ``nl`` must already be valid for ``mid.x``. A state whose checks fail is
+    frozen at ``state`` (the last good one) with the cause in ``status`` and the
+    step in ``fail_step``.
+    """
+    nf = scene.n_fluid
+    dt = params.dt
+    new = evaluate_rates(scene, mid, nl, params, rho_half)
+    v_new = new.v.at[:nf].add(0.5 * dt * new.dvdt[:nf])
+    new = _set(new, v=v_new, t=state.t + dt, step=state.step + 1)
+    bits = check_status(scene, new, params, nl.status)
+    failed = (state.status != 0) | (bits != 0)
+    out = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), state, new)
+    fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step + 1, state.fail_step)
+    return _set(out, status=state.status | bits, fail_step=fail_step)
+
+
 def make_step(scene: Scene):
     """``step((state, nl), params) -> (state, nl)`` (jitted); a failed state is frozen.
 
-    The returned function is pure: differentiate or vmap it in ``params``.
+    The returned function is pure: differentiate or vmap it in ``params``. It is
+    ``drift``, a Verlet-list update, then ``complete``; batched runs
+    (``sph_jax.sweep``) compose the same parts with one rebuild decision for
+    the whole batch.
     """
-    nf = scene.n_fluid
 
     def step(carry, params: Params):
         state, nl = carry
-        dt = params.dt
-        v_half = state.v[:nf] + 0.5 * dt * state.dvdt[:nf]
-        if scene.transport_velocity:
-            vt_half = v_half + 0.5 * dt * state.dvtdt[:nf]
-        else:
-            vt_half = v_half
-        x_f = _wrap(scene, state.x[:nf] + dt * vt_half)
-        x = jnp.concatenate([x_f, state.x[nf:]])
-        rho_half = None
-        if scene.density == "continuity":
-            rho_half = state.rho[:nf] + 0.5 * dt * state.drhodt[:nf]
-        new_nl = nbl.update(scene, nl, x)
-        mid = State(
-            x=x, v=state.v.at[:nf].set(v_half), vt=state.vt.at[:nf].set(vt_half),
-            rho=state.rho, p=state.p, m=state.m, kind=state.kind, dvdt=state.dvdt,
-            dvtdt=state.dvtdt, drhodt=state.drhodt, t=state.t, step=state.step,
-            status=state.status, fail_step=state.fail_step,
-        )
-        new = evaluate_rates(scene, mid, new_nl, params, rho_half)
-        v_new = new.v.at[:nf].add(0.5 * dt * new.dvdt[:nf])
-        new = _set(new, v=v_new, t=state.t + dt, step=state.step + 1)
-        bits = check_status(scene, new, params, new_nl.status)
-        failed = (state.status != 0) | (bits != 0)
-        # freeze at the last good state, record the cause and the first bad step
-        out = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), state, new)
-        status = state.status | bits
-        fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step + 1,
-                              state.fail_step)
-        out = _set(out, status=status, fail_step=fail_step)
-        return out, new_nl
+        mid, rho_half = drift(scene, state, params)
+        new_nl = nbl.update(scene, nl, mid.x)
+        return complete(scene, state, mid, new_nl, params, rho_half), new_nl
 
     # NOTE: jitted so that eager use (e.g. jax.vmap(step) outside jit) runs as one
     # program: op-by-op vmap of this step segfaults in jaxlib 0.10.2 on CPU.

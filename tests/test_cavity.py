@@ -113,3 +113,17 @@ def test_reference_data():
     assert set(references.reference_profiles(1000)) == {"ghia", "botella"}
     with pytest.raises(ValueError, match="re"):
         references.ghia(150)
+
+
+def test_cli_sweep_writes_members_table_and_figure(tmp_path):
+    out = tmp_path / "sw"
+    rc = main(["sweep", "--re", "1", "100", "--nx", "10", "--t-end", "0.2", "--t-min", "0.1",
+               "--out", str(out), "--no-progress"])
+    assert rc == 0
+    for f in ("sweep.json", "sweep_table.md", "centrelines.png", "summary_re1.json",
+              "summary_re100.json"):
+        assert (out / f).exists(), f
+    s = json.loads((out / "sweep.json").read_text())
+    assert [m["re"] for m in s["members"]] == [1.0, 100.0]
+    assert not any(m["failed"] for m in s["members"])
+    assert "ghia_u_rms" in s["members"][1]["errors"]

@@ -1,0 +1,355 @@
+"""Batched parameter sweeps: many ``Params`` in one compiled run, sharded over devices.
+
+``sweep`` is ``simulate`` vmapped over a batch of ``Params`` (any leaf may differ:
+nu or lid speed for Re, c0, h, dt, ...). Every member keeps its own dt and its
+own ``status``: a member that blows up is frozen at its last good step and the
+others go on. The neighbour lists are per member and so is the Verlet rebuild
+decision: when some member needs a new list, a ``lax.map`` over the members
+builds only those that need one, so each member follows the rebuild schedule
+of its own separate run. Under plain ``vmap`` the rebuild ``cond`` would become
+a ``select`` and every member would rebuild every step (3.3x slower at
+nx = 30); rebuilding all members whenever one needed it cost 10-25 %.
+
+``run_sweep`` is the host driver: chunks, per-member end times and steady-state
+stops (a finished member is frozen by a mask; it still costs its share of the
+batched arithmetic), per-member failure messages, reallocation of the neighbour
+buffers for the worst member, and the batch axis sharded over all visible
+devices with ``jax.sharding`` (``Mesh`` + ``NamedSharding``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from . import neighbours as nbl
+from .core import Params, Scene, State, Status, describe_status
+from .runner import _energy_rate, _grow, _progress, initialise, kinetic_energy
+from .step import complete, drift, make_step
+
+__all__ = ["batch_params", "stack_params", "batch_size", "sweep", "run_sweep", "SweepResult"]
+
+
+def batch_params(params: Params, **values) -> Params:
+    """A batch of ``Params``: ``params`` broadcast, with the given leaves varying.
+
+    ``batch_params(p, nu=[1.0, 0.1, 0.01])`` gives 3 members that differ in nu.
+    All given arrays must have the same length B.
+    """
+    sizes = {len(np.atleast_1d(v)) for v in values.values()}
+    if len(sizes) != 1:
+        raise ValueError(f"batched leaves must have one common length, got {sorted(sizes)}")
+    (b,) = sizes
+    out = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b,) + a.shape), params)
+    for name, v in values.items():
+        if not hasattr(params, name):
+            raise ValueError(f"Params has no field {name!r}")
+        leaf = getattr(params, name)
+        arr = jnp.asarray(v, leaf.dtype).reshape((b,) + leaf.shape)
+        out = _replace(out, name, arr)
+    return out
+
+
+def stack_params(members) -> Params:
+    """Stack a list of ``Params`` into a batch (leading axis)."""
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *members)
+
+
+def batch_size(params_batch: Params) -> int:
+    return int(params_batch.h.shape[0])
+
+
+def _replace(params, name, value):
+    import equinox as eqx
+
+    return eqx.tree_at(lambda p: getattr(p, name), params, value)
+
+
+def _batched_step(scene: Scene):
+    """One step for a batch; one rebuild decision for all members."""
+    v_drift = jax.vmap(lambda s, p: drift(scene, s, p))
+    v_need = jax.vmap(lambda nl, x: nbl.needs_rebuild(scene, nl, x))
+    v_complete = jax.vmap(lambda s, m, nl, p, r: complete(scene, s, m, nl, p, r))
+
+    def step(carry, params, active):
+        states, nls = carry
+        mids, rho_half = v_drift(states, params)
+        need = v_need(nls, mids.x) & active
+
+        def rebuild():  # member by member, building only the lists that need it
+            def one(args):
+                nl, x, n = args
+                return jax.lax.cond(n, lambda: nbl.build(scene, x, nl.n_builds), lambda: nl)
+
+            return jax.lax.map(one, (nls, mids.x, need))
+
+        nls = jax.lax.cond(jnp.any(need), rebuild, lambda: nls)
+        out = v_complete(states, mids, nls, params, rho_half)
+        out = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(active.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), out, states)
+        return out, nls
+
+    return step
+
+
+MODES = ("map", "vmap")
+
+
+def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, save_fn, fresh,
+                 mode):
+    """The sweep of the members held by one device (states already batched)."""
+    fn = save_fn if save_fn is not None else (lambda s: s)
+    if mode == "map":
+        step = make_step(scene)
+
+        def member(args):
+            state, params, on = args
+
+            def go():
+                carry = initialise(scene, state, params) if fresh else \
+                    (state, nbl.build(scene, state.x))
+                body = lambda c, _: (step(c, params), None)  # noqa: E731
+                if save_every is None:
+                    (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+                    return final, None
+
+                def outer(c, _):
+                    c, _ = jax.lax.scan(body, c, None, length=save_every)
+                    return c, fn(c[0])
+
+                (final, _), frames = jax.lax.scan(outer, carry, None,
+                                                  length=n_steps // save_every)
+                return final, frames
+
+            def stay():
+                out = jax.eval_shape(go)
+                frames = None if out[1] is None else jax.tree_util.tree_map(
+                    lambda sd, a: jnp.broadcast_to(a, sd.shape), out[1],
+                    _repeat(fn(state), n_steps // save_every))
+                return state, frames
+
+            return jax.lax.cond(on, go, stay)
+
+        final, frames = jax.lax.map(member, (states, params_batch, active))
+        if frames is not None:  # (B, n_frames, ...) -> (n_frames, B, ...)
+            frames = jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), frames)
+        return final, frames
+
+    if fresh:
+        carry = jax.vmap(lambda s, p: initialise(scene, s, p))(states, params_batch)
+    else:
+        carry = (states, jax.vmap(lambda x: nbl.build(scene, x))(states.x))
+    step = _batched_step(scene)
+
+    def body(c, _):
+        return step(c, params_batch, active), None
+
+    if save_every is None:
+        (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+        return final, None
+
+    def outer(c, _):
+        c, _ = jax.lax.scan(body, c, None, length=save_every)
+        return c, fn(c[0])
+
+    (final, _), frames = jax.lax.scan(outer, carry, None, length=n_steps // save_every)
+    return final, frames
+
+
+def _repeat(tree, n):
+    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
+                                             "fresh", "mode", "mesh"))
+def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
+          save_every: int | None = None, save_fn=None, active=None, fresh: bool = True,
+          mode: str = "vmap", mesh: Mesh | None = None):
+    """Advance a batch of members by ``n_steps`` steps (each with its own dt).
+
+    Args:
+      scene: static scene shared by all members.
+      state: one ``State`` (shared start) or a batch of them (leading axis B).
+      params_batch: ``Params`` with a leading batch axis B on every leaf
+        (``batch_params`` builds one).
+      active: optional ``(B,)`` bool; inactive members are not advanced.
+      mode: ``"vmap"`` advances the members in lock step, vectorised (what an
+        accelerator needs: one 50 x 50 cavity leaves a GPU idle); ``"map"`` runs
+        them one after another inside the same compiled program, bit for bit
+        as their separate runs (float32 vmap results differ by round-off that
+        SPH's chaotic dynamics amplifies). On the 2-core CPU both cost the same
+        as separate runs within the +-10 % timing noise.
+      mesh: a 1-D ``Mesh`` with axis "batch": members are split over its devices
+        with ``jax.shard_map`` (B must be a multiple of the device count).
+      save_every, save_fn, fresh: as in ``simulate``.
+    Returns:
+      ``(final_states, frames)`` with a leading batch axis (frames: ``(n_frames, B, ...)``).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {list(MODES)}, got mode={mode!r}")
+    if save_every is not None and (save_every < 1 or n_steps % save_every):
+        raise ValueError(
+            f"save_every must divide n_steps, got save_every={save_every}, n_steps={n_steps}")
+    b = batch_size(params_batch)
+    if state.x.ndim == 2:
+        state = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b,) + a.shape), state)
+    active = jnp.ones((b,), bool) if active is None else jnp.asarray(active, bool)
+    local = functools.partial(_local_sweep, scene, n_steps=n_steps, save_every=save_every,
+                              save_fn=save_fn, fresh=fresh, mode=mode)
+    if mesh is None or mesh.size == 1:
+        return local(state, params_batch, active)
+    if b % mesh.size:
+        raise ValueError(f"batch size {b} must be a multiple of the {mesh.size} devices")
+    spec = PartitionSpec("batch")
+    frame_spec = None if save_every is None else PartitionSpec(None, "batch")
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec),
+                            out_specs=(spec, frame_spec), check_vma=False)
+    return sharded(state, params_batch, active)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What ``run_sweep`` returns.
+
+    Attributes:
+      states: final states, leading batch axis (frozen at the last good step).
+      scene: scene actually used (capacities may have grown).
+      members: per member: ``status``, ``failed``, ``steady``, ``message``,
+        ``n_steps``, ``t``.
+      frames: per member, a list of saved single states (while it was active).
+      times, kinetic_energy: per member, per chunk.
+      compile_s, run_s, timed_steps, n_devices, n_reallocations.
+    """
+
+    states: State
+    scene: Scene
+    members: list
+    frames: list
+    times: list
+    kinetic_energy: list
+    compile_s: float
+    run_s: float
+    timed_steps: int
+    n_devices: int
+    n_reallocations: int = 0
+
+    def member_state(self, k: int) -> State:
+        return jax.tree_util.tree_map(lambda a: a[k], self.states)
+
+
+def _shard(tree, sharding):
+    return jax.tree_util.tree_map(lambda a: jax.device_put(a, sharding), tree)
+
+
+def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_steps: int = 500,
+              save_every: int | None = None, steady_tol: float | None = None,
+              steady_chunks: int = 3, t_min=0.0, devices=None, mode: str = "vmap",
+              progress: bool = True, max_reallocations: int = 5) -> SweepResult:
+    """Host driver of a sweep: run every member to its ``t_end`` or steady state.
+
+    ``t_end``, ``t_min`` and ``steady_tol`` are scalars or ``(B,)`` arrays (per
+    member: a low-Re member settles on its own, much shorter, time scale).
+    The batch axis is sharded over ``devices`` (default: all visible devices);
+    the batch is padded with inactive copies to a multiple of the device count.
+    """
+    b = batch_size(params_batch)
+    devices = list(jax.devices() if devices is None else devices)
+    n_dev = len(devices)
+    pad = (-b) % n_dev
+    bp = b + pad
+    idx = np.concatenate([np.arange(b), np.full(pad, b - 1)]).astype(int)
+    params_p = jax.tree_util.tree_map(lambda a: a[idx], params_batch)
+    t_end = np.broadcast_to(np.asarray(t_end, float), (b,))[idx]
+    t_min = np.broadcast_to(np.asarray(t_min, float), (b,))[idx]
+    tol = None if steady_tol is None else np.broadcast_to(np.asarray(steady_tol, float), (b,))[idx]
+    if save_every is not None and chunk_steps % save_every:
+        raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
+    mesh = Mesh(np.array(devices), ("batch",))
+    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (bp,) + a.shape), state) \
+        if state.x.ndim == 2 else jax.tree_util.tree_map(lambda a: a[idx], state)
+    states, params_p = _shard(states, sharding), _shard(params_p, sharding)
+    mesh = mesh if n_dev > 1 else None
+
+    dts = np.asarray(params_p.dt, float)
+    n_max = int(np.max(np.ceil(t_end / dts)))
+    bar = _progress(n_max, progress)
+    steady = np.zeros(bp, bool)
+    failed = np.zeros(bp, bool)
+    messages = [""] * bp
+    frames = [[] for _ in range(bp)]
+    times = [[] for _ in range(bp)]
+    energies = [[] for _ in range(bp)]
+    compile_s = run_s = 0.0
+    timed = n_realloc = 0
+    first = fresh = True
+    ke = jax.jit(jax.vmap(lambda s: kinetic_energy(scene, s)))
+    while True:
+        t_now = np.asarray(states.t, float)
+        active = (t_now < t_end - 0.5 * dts) & ~steady & ~failed
+        active[b:] = False
+        if not active.any():
+            break
+        t0 = time.perf_counter()
+        new, fr = sweep(scene, states, params_p, chunk_steps, save_every=save_every,
+                        active=_shard(jnp.asarray(active), sharding), fresh=fresh, mode=mode,
+                        mesh=mesh)
+        new = jax.block_until_ready(new)
+        elapsed = time.perf_counter() - t0
+        if first:
+            compile_s, first = elapsed, False
+        else:
+            run_s, timed = run_s + elapsed, timed + chunk_steps
+        codes = np.asarray(new.status)
+        if np.any(codes & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW)):
+            if n_realloc >= max_reallocations:
+                raise RuntimeError(f"neighbour buffers still overflow after {n_realloc} "
+                                   "reallocations")
+            scene = _grow(scene, int(np.bitwise_or.reduce(codes)))
+            ke = jax.jit(jax.vmap(lambda s, sc=scene: kinetic_energy(sc, s)))
+            n_realloc, first = n_realloc + 1, True
+            continue  # rerun the chunk for the whole batch from its start states
+        if fr is not None:
+            host = jax.device_get(fr)
+            ok = np.asarray(host.status) == 0
+            for k in np.nonzero(active)[0]:
+                for f in range(ok.shape[0]):
+                    if ok[f, k]:
+                        frames[k].append(jax.tree_util.tree_map(lambda a: a[f, k], host))
+        states, fresh = new, False
+        e = np.asarray(ke(states))
+        t_now = np.asarray(states.t, float)
+        for k in np.nonzero(active)[0]:
+            if codes[k]:
+                failed[k] = True
+                fs = int(np.asarray(states.fail_step)[k])
+                messages[k] = (f"member {k} stopped at step {fs} (t = {fs * dts[k]:.6g}): "
+                               f"{describe_status(int(codes[k]))}")
+                continue
+            times[k].append(float(t_now[k]))
+            energies[k].append(float(e[k]))
+            if tol is not None:
+                rate = _energy_rate(times[k], energies[k], steady_chunks)
+                if rate is not None and rate < tol[k] and t_now[k] >= t_min[k]:
+                    steady[k] = True
+                    messages[k] = f"steady state at t = {t_now[k]:.6g} (|dE/dt|/E = {rate:.3g})"
+        bar.update(chunk_steps)
+    bar.close()
+    steps = np.asarray(states.step)
+    members = []
+    for k in range(b):
+        msg = messages[k] or f"completed to t = {float(np.asarray(states.t)[k]):.6g}"
+        members.append({"status": int(np.asarray(states.status)[k]), "failed": bool(failed[k]),
+                        "steady": bool(steady[k]), "message": msg, "n_steps": int(steps[k]),
+                        "t": float(np.asarray(states.t)[k])})
+    final = jax.tree_util.tree_map(lambda a: np.asarray(a)[:b], jax.device_get(states))
+    return SweepResult(states=final, scene=scene, members=members, frames=frames[:b],
+                       times=times[:b], kinetic_energy=energies[:b], compile_s=compile_s,
+                       run_s=run_s, timed_steps=timed, n_devices=n_dev,
+                       n_reallocations=n_realloc)
