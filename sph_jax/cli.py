@@ -103,7 +103,7 @@ def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, ste
 
 
 def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_end=40.0,
-                     t_min=10.0, steady_tol=0.01, average_time=5.0, mode="vmap",
+                     t_min=10.0, steady_tol=0.01, average_time=5.0, mode=None,
                      progress=True, **setup_options):
     """One batched run of the cavity at several Reynolds numbers; writes every output."""
     import numpy as np
@@ -111,8 +111,9 @@ def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_e
     from . import io, plotting
     from .analysis import analyse_cavity
     from .cases import cavity
-    from .sweeps import run_sweep, stack_params
+    from .sweeps import default_mode, run_sweep, stack_params
 
+    mode = default_mode() if mode is None else mode
     os.makedirs(out, exist_ok=True)
     members = []
     for re in res:
@@ -213,7 +214,8 @@ def main(argv=None):
     w.add_argument("--re", type=float, nargs="+", default=[0.1, 1.0, 10.0, 100.0])
     w.add_argument("--nx", type=int, default=40)
     w.add_argument("--out", default="sweep_out")
-    w.add_argument("--mode", default="vmap", choices=["vmap", "map"])
+    w.add_argument("--mode", default=None, choices=["vmap", "map"],
+                   help="batching: map (default on CPU, bit-exact) or vmap (accelerators)")
     w.add_argument("--t-end", type=float, default=40.0)
     w.add_argument("--t-min", type=float, default=10.0)
     w.add_argument("--no-progress", action="store_true")

@@ -162,6 +162,11 @@ def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, sa
     return final, frames
 
 
+def default_mode() -> str:
+    """"map" on CPU (no gain from vectorising, bit-exact), "vmap" elsewhere."""
+    return "map" if jax.default_backend() == "cpu" else "vmap"
+
+
 def _repeat(tree, n):
     return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)
 
@@ -170,7 +175,7 @@ def _repeat(tree, n):
                                              "fresh", "mode", "mesh"))
 def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
           save_every: int | None = None, save_fn=None, active=None, fresh: bool = True,
-          mode: str = "vmap", mesh: Mesh | None = None):
+          mode: str | None = None, mesh: Mesh | None = None):
     """Advance a batch of members by ``n_steps`` steps (each with its own dt).
 
     Args:
@@ -182,17 +187,21 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
       mode: ``"vmap"`` advances the members in lock step, vectorised (what an
         accelerator needs: one 50 x 50 cavity leaves a GPU idle); ``"map"`` runs
         them one after another inside the same compiled program, bit for bit
-        as their separate runs (float32 vmap results differ by round-off that
-        SPH's chaotic dynamics amplifies). On the 2-core CPU both cost the same
-        as separate runs within the +-10 % timing noise.
+        as their separate runs. float32 vmap results differ from separate runs
+        by round-off (XLA fuses batched ops differently) that SPH's chaotic
+        particle dynamics amplifies: 2e-7 after 1 step, 2e-5 after 100, like a
+        1-ulp perturbation of a single run. ``None`` (default): "map" on CPU,
+        where both cost the same as separate runs (+-10 % timing noise), and
+        "vmap" on accelerators.
       mesh: a 1-D ``Mesh`` with axis "batch": members are split over its devices
         with ``jax.shard_map`` (B must be a multiple of the device count).
       save_every, save_fn, fresh: as in ``simulate``.
     Returns:
       ``(final_states, frames)`` with a leading batch axis (frames: ``(n_frames, B, ...)``).
     """
+    mode = default_mode() if mode is None else mode
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {list(MODES)}, got mode={mode!r}")
+        raise ValueError(f"mode must be one of {list(MODES)} or None, got mode={mode!r}")
     if save_every is not None and (save_every < 1 or n_steps % save_every):
         raise ValueError(
             f"save_every must divide n_steps, got save_every={save_every}, n_steps={n_steps}")
@@ -249,7 +258,7 @@ def _shard(tree, sharding):
 
 def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_steps: int = 500,
               save_every: int | None = None, steady_tol: float | None = None,
-              steady_chunks: int = 3, t_min=0.0, devices=None, mode: str = "vmap",
+              steady_chunks: int = 3, t_min=0.0, devices=None, mode: str | None = None,
               progress: bool = True, max_reallocations: int = 5) -> SweepResult:
     """Host driver of a sweep: run every member to its ``t_end`` or steady state.
 
@@ -276,6 +285,7 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
         if state.x.ndim == 2 else jax.tree_util.tree_map(lambda a: a[idx], state)
     states, params_p = _shard(states, sharding), _shard(params_p, sharding)
     mesh = mesh if n_dev > 1 else None
+    mode = default_mode() if mode is None else mode
 
     dts = np.asarray(params_p.dt, float)
     n_max = int(np.max(np.ceil(t_end / dts)))
