@@ -14,28 +14,7 @@ import time
 
 import jax
 
-__all__ = ["main", "run_cavity", "run_cavity_sweep", "sweep_times", "sweep_sound_speed"]
-
-
-def sweep_sound_speed(re, nx, c0_factor=10.0, delta=0.01, h_factor=1.0):
-    """c0 / U for the cavity at ``re`` and ``nx`` (U = L = 1):
-
-    max(c0_factor, sqrt(nu / delta), 2 nu / h). The second term is Morris, Fox &
-    Zhu 1997's viscous condition c0^2 >~ nu U / (L delta); the third raises c0
-    until the acoustic time step 0.25 h / c0 meets the viscous one 0.125 h^2 / nu,
-    which costs no extra steps. Below Re ~ 10 the lid-corner shear needs it:
-    at Re = 1 with c0 = 10 U fluid went through the walls (nx = 12 and 40).
-    """
-    nu = 1.0 / re
-    h = h_factor / nx
-    return max(c0_factor, (nu / delta) ** 0.5, 2.0 * nu / h)
-
-
-def sweep_times(re, t_end=40.0, t_min=10.0):
-    """Per-member (t_end, t_min) in L/U: the flow settles in ~ a diffusion time Re L/U
-    at low Re and in ~10 L/U at Re = 100, so t_end = min(t_end, 2 Re + 1),
-    t_min = min(t_min, Re / 2)."""
-    return min(t_end, 2.0 * re + 1.0), min(t_min, 0.5 * re)
+__all__ = ["main", "run_cavity", "run_cavity_sweep"]
 
 
 def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, steady_tol=0.01,
@@ -116,14 +95,12 @@ def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_e
     mode = default_mode() if mode is None else mode
     os.makedirs(out, exist_ok=True)
     members = []
-    for re in res:
-        opts = dict(setup_options)
-        opts.setdefault("c0_factor", sweep_sound_speed(re, nx))
-        members.append(cavity.setup(re=re, nx=nx, **opts))
+    for re in res:  # c0 per member from cavity.sound_speed_factor (setup's default)
+        members.append(cavity.setup(re=re, nx=nx, **setup_options))
     scene, state = members[0][0], members[0][1]
     params = stack_params([m[2] for m in members])
     dts = np.asarray(params.dt)
-    times = [sweep_times(re, t_end, t_min) for re in res]
+    times = [cavity.run_times(re, t_end=t_end, t_min=t_min) for re in res]
     # one chunk ~ a tenth of the shortest member's run, frames every chunk / 10
     chunk = int(max(100, min(2000, round(min(t for t, _ in times) / dts.max() / 10 / 10) * 10)))
     save_every = chunk // 10

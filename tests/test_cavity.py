@@ -127,3 +127,15 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
     assert [m["re"] for m in s["members"]] == [1.0, 100.0]
     assert not any(m["failed"] for m in s["members"])
     assert "ghia_u_rms" in s["members"][1]["errors"]
+
+
+def test_low_reynolds_sound_speed_rule_keeps_fluid_inside():
+    # with c0 = 10 U this run lost a particle through the lid at step 97
+    assert cavity.sound_speed_factor(10.0, 40) == pytest.approx(20.0)
+    assert cavity.sound_speed_factor(100.0, 50) == 10.0
+    scene, state, params = cavity.setup(re=10.0, nx=40)
+    res = sph_jax.run(scene, state, params, n_steps=300, chunk_steps=300, progress=False)
+    assert not res.failed, res.message
+    bad = cavity.setup(re=10.0, nx=40, c0_factor=10.0)
+    res = sph_jax.run(*bad, n_steps=300, chunk_steps=300, progress=False)
+    assert res.failed and "wall" in res.message

@@ -20,13 +20,38 @@ from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
 from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
-__all__ = ["setup", "GHIA_VORTEX_RE100"]
+__all__ = ["setup", "sound_speed_factor", "run_times", "GHIA_VORTEX_RE100"]
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
 
+def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: float = 10.0,
+                       delta: float = 0.01) -> float:
+    """c0 / U for the cavity: max(c0_min, sqrt(nu U / (h delta)) / U, 2 nu / (h U)).
+
+    * c0_min = 10: Mach 0.1, density variation ~1 % (Monaghan 1994).
+    * sqrt(nu U / (h delta)): Morris, Fox & Zhu 1997's viscous condition
+      c0^2 >~ nu U / (L delta), with the kernel scale h in place of L: the shear
+      at the lid corners varies over h. With c0 = 10 U fluid went through the
+      walls at Re = 10 (nx = 40) and Re = 1 (nx = 12, 40); with this rule it
+      did not (nx = 30, 40, 50).
+    * 2 nu / h: at low Re the time step is viscous-limited (0.125 h^2 / nu);
+      raising c0 until the acoustic limit 0.25 h / c0 meets it costs nothing.
+    Nondimensional: nu / (U L) = 1 / Re, h / L = h_factor / nx.
+    """
+    nu, h = 1.0 / re, h_factor / nx
+    return float(max(c0_min, (nu / (h * delta)) ** 0.5, 2.0 * nu / h))
+
+
+def run_times(re: float, *, t_end: float = 40.0, t_min: float = 10.0):
+    """(t_end, t_min) in L/U: the flow settles in about a diffusion time Re L / U at
+    low Re and by t ~ 10-20 L / U at Re = 100: t_end = min(t_end, 2 Re + 1),
+    t_min = min(t_min, Re / 2)."""
+    return min(t_end, 2.0 * re + 1.0), min(t_min, 0.5 * re)
+
+
 def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
-          h_factor: float = 1.0, c0_factor: float = 10.0, pb_factor: float = 1.0,
+          h_factor: float = 1.0, c0_factor: float | None = None, pb_factor: float = 1.0,
           cfl: float = 0.9, length: float = 1.0, lid_velocity: float = 1.0,
           rho0: float = 1.0, density: str = "summation", transport_velocity: bool = True,
           pressure_form: str = "adami", gamma: float = 1.0, skin_factor: float = 0.3,
@@ -37,7 +62,8 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
       re: Reynolds number U L / nu (> 0).
       nx: fluid particles per side (dx = L / nx).
       kernel, h_factor: kernel name and h / dx.
-      c0_factor: c0 / U (10 is Mach 0.1).
+      c0_factor: c0 / U; ``None`` (default) applies ``sound_speed_factor``
+        (10 at Re = 100 up to nx = 100, more at low Re).
       pb_factor: transport-velocity background pressure / (rho0 c0^2).
       cfl: fraction of the stable time step (``stable_dt``).
       length, lid_velocity, rho0: physical scales (1, 1, 1 is nondimensional;
@@ -51,6 +77,8 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         raise ValueError(f"scheme must be one of ['modern'], got scheme={scheme!r}")
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
+    if c0_factor is None:
+        c0_factor = sound_speed_factor(re, nx, h_factor=h_factor)
     for name, val in (("h_factor", h_factor), ("c0_factor", c0_factor), ("cfl", cfl),
                       ("length", length), ("lid_velocity", lid_velocity), ("rho0", rho0)):
         positive(name, val)
