@@ -110,31 +110,25 @@ def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, sa
 
         def member(args):
             state, params, on = args
+            carry = initialise(scene, state, params) if fresh else \
+                (state, nbl.build(scene, state.x))
+            # dynamic trip count: an inactive member runs 0 steps and costs nothing
+            inner_len = jnp.where(on, n_steps if save_every is None else save_every, 0)
 
-            def go():
-                carry = initialise(scene, state, params) if fresh else \
-                    (state, nbl.build(scene, state.x))
-                body = lambda c, _: (step(c, params), None)  # noqa: E731
-                if save_every is None:
-                    (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
-                    return final, None
+            def inner(c):
+                return jax.lax.fori_loop(0, inner_len, lambda i, cc: step(cc, params), c)
 
+            if save_every is None:
+                final, frames = inner(carry)[0], None
+            else:
                 def outer(c, _):
-                    c, _ = jax.lax.scan(body, c, None, length=save_every)
+                    c = inner(c)
                     return c, fn(c[0])
 
                 (final, _), frames = jax.lax.scan(outer, carry, None,
                                                   length=n_steps // save_every)
-                return final, frames
-
-            def stay():
-                out = jax.eval_shape(go)
-                frames = None if out[1] is None else jax.tree_util.tree_map(
-                    lambda sd, a: jnp.broadcast_to(a, sd.shape), out[1],
-                    _repeat(fn(state), n_steps // save_every))
-                return state, frames
-
-            return jax.lax.cond(on, go, stay)
+            final = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), final, state)
+            return final, frames
 
         final, frames = jax.lax.map(member, (states, params_batch, active))
         if frames is not None:  # (B, n_frames, ...) -> (n_frames, B, ...)
@@ -167,9 +161,6 @@ def default_mode() -> str:
     return "map" if jax.default_backend() == "cpu" else "vmap"
 
 
-def _repeat(tree, n):
-    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)
-
 
 @functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
                                              "fresh", "mode", "mesh"))
@@ -187,7 +178,9 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
       mode: ``"vmap"`` advances the members in lock step, vectorised (what an
         accelerator needs: one 50 x 50 cavity leaves a GPU idle); ``"map"`` runs
         them one after another inside the same compiled program, bit for bit
-        as their separate runs. float32 vmap results differ from separate runs
+        as their separate runs; a finished (inactive) member costs nothing, but
+        its loop has a dynamic length, so "map" is forward-only (reverse-mode
+        gradients through a sweep need "vmap"). float32 vmap results differ from separate runs
         by round-off (XLA fuses batched ops differently) that SPH's chaotic
         particle dynamics amplifies: 2e-7 after 1 step, 2e-5 after 100, like a
         1-ulp perturbation of a single run. ``None`` (default): "map" on CPU,
