@@ -77,11 +77,12 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         raise ValueError(f"scheme must be one of ['modern'], got scheme={scheme!r}")
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
+    for name, val in (("h_factor", h_factor), ("cfl", cfl), ("length", length),
+                      ("lid_velocity", lid_velocity), ("rho0", rho0)):
+        positive(name, val)
     if c0_factor is None:
         c0_factor = sound_speed_factor(re, nx, h_factor=h_factor)
-    for name, val in (("h_factor", h_factor), ("c0_factor", c0_factor), ("cfl", cfl),
-                      ("length", length), ("lid_velocity", lid_velocity), ("rho0", rho0)):
-        positive(name, val)
+    positive("c0_factor", c0_factor)
     if pb_factor < 0:
         raise ValueError(f"pb_factor must be >= 0, got pb_factor={pb_factor!r}")
     dx = length / nx
