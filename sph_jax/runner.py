@@ -85,11 +85,23 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
     else:
         carry = (state, nbl.build(scene, state.x))
 
+    (final, _), frames = scan_steps(lambda c: step(c, params), carry, n_steps,
+                                    save_every, save_fn)
+    return final, frames
+
+
+def scan_steps(step, carry, n_steps: int, save_every: int | None, save_fn=None):
+    """``lax.scan`` of ``carry = step(carry)`` over ``n_steps`` steps.
+
+    With ``save_every``, an outer scan stores ``save_fn(carry[0])`` (default: the
+    state itself) every ``save_every`` steps (jax-cfd's ``trajectory`` of
+    ``repeated``). Returns ``(final_carry, frames or None)``.
+    """
     def body(c, _):
-        return step(c, params), None
+        return step(c), None
 
     if save_every is None:
-        (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+        final, _ = jax.lax.scan(body, carry, None, length=n_steps)
         return final, None
     if save_every < 1 or n_steps % save_every:
         raise ValueError(
@@ -101,8 +113,7 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
         c, _ = jax.lax.scan(body, c, None, length=save_every)
         return c, fn(c[0])
 
-    (final, _), frames = jax.lax.scan(outer, carry, None, length=n_steps // save_every)
-    return final, frames
+    return jax.lax.scan(outer, carry, None, length=n_steps // save_every)
 
 
 @functools.partial(jax.jit, static_argnames=("scene", "n_steps"))

@@ -30,7 +30,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import neighbours as nbl
 from .core import Params, Scene, State, Status, describe_status
-from .runner import _energy_rate, _grow, _progress, initialise, kinetic_energy
+from .runner import _energy_rate, _grow, _progress, initialise, kinetic_energy, scan_steps
 from .step import complete, drift, make_step
 
 __all__ = ["batch_params", "stack_params", "batch_size", "sweep", "run_sweep", "SweepResult"]
@@ -140,19 +140,8 @@ def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, sa
     else:
         carry = (states, jax.vmap(lambda x: nbl.build(scene, x))(states.x))
     step = _batched_step(scene)
-
-    def body(c, _):
-        return step(c, params_batch, active), None
-
-    if save_every is None:
-        (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
-        return final, None
-
-    def outer(c, _):
-        c, _ = jax.lax.scan(body, c, None, length=save_every)
-        return c, fn(c[0])
-
-    (final, _), frames = jax.lax.scan(outer, carry, None, length=n_steps // save_every)
+    (final, _), frames = scan_steps(lambda c: step(c, params_batch, active), carry, n_steps,
+                                    save_every, save_fn)
     return final, frames
 
 
