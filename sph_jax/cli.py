@@ -32,10 +32,10 @@ def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, ste
     from .cases import cavity
     from .runner import run
 
-    os.makedirs(out, exist_ok=True)
     length = setup_options.get("length", 1.0)
     lid = setup_options.get("lid_velocity", 1.0)
     scene, state, params = cavity.setup(re=re, nx=nx, scheme=scheme, **setup_options)
+    os.makedirs(out, exist_ok=True)  # only once the input is known to be valid
     dt = float(params.dt)
     t_unit = length / lid
     chunk = max(10, int(round(t_unit / dt / 10)) * 10)  # ~ one time unit L/U per chunk
@@ -93,10 +93,10 @@ def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_e
     from .sweeps import default_mode, run_sweep, stack_params
 
     mode = default_mode() if mode is None else mode
-    os.makedirs(out, exist_ok=True)
     members = []
     for re in res:  # c0 per member from cavity.sound_speed_factor (setup's default)
         members.append(cavity.setup(re=re, nx=nx, **setup_options))
+    os.makedirs(out, exist_ok=True)
     scene, state = members[0][0], members[0][1]
     params = stack_params([m[2] for m in members])
     dts = np.asarray(params.dt)
