@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .boundary import no_slip_velocity
 from .core import Params, Scene, State
 from .kernels import get_kernel
 from .neighbours import displacement
@@ -33,12 +34,9 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
     if scene.n == nf:
         return state.v
     xw, xf = state.x[nf:], state.x[:nf]
-    w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)
-    tot = w.sum(1)
-    has = tot > 0
-    mean = (w @ state.v[:nf]) / jnp.where(has, tot, 1.0)[:, None]
+    w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)  # all pairs
     vw = wall_velocity(scene, state.kind[nf:], params)
-    return jnp.concatenate([state.v[:nf], jnp.where(has[:, None], 2 * vw - mean, vw)])
+    return jnp.concatenate([state.v[:nf], no_slip_velocity(w.sum(1), w @ state.v[:nf], vw)])
 
 
 def _dist(scene, a, b):

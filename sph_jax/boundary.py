@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from .terms import Pairs
 
-__all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity"]
+__all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity"]
 
 
 def _shepard(pairs: Pairs, fluid_mask):
@@ -51,6 +51,16 @@ def extrapolate_wall_velocity(pairs: Pairs, fluid_mask, v_f, v_wall):
     Args: v_f ``(Tw, K, dim)`` neighbour velocities; v_wall ``(Tw, dim)`` prescribed.
     Returns ``(Tw, dim)``: 2 v_wall - <v_f>, or v_wall where no fluid is near.
     """
-    w, total, has = _shepard(pairs, fluid_mask)
-    mean = jnp.sum(w[..., None] * v_f, axis=1) / jnp.where(has, total, 1.0)[:, None]
+    w, total, _ = _shepard(pairs, fluid_mask)
+    return no_slip_velocity(total, jnp.sum(w[..., None] * v_f, axis=1), v_wall)
+
+
+def no_slip_velocity(w_sum, wv_sum, v_wall):
+    """2 v_wall - sum_f W v_f / sum_f W (Adami 2012 eq. 23), v_wall where sum_f W = 0.
+
+    Args: w_sum ``(Tw,)`` kernel sums over fluid neighbours; wv_sum ``(Tw, dim)``
+    the kernel-weighted fluid velocity sums; v_wall ``(Tw, dim)`` prescribed.
+    """
+    has = w_sum > 0
+    mean = wv_sum / jnp.where(has, w_sum, 1.0)[:, None]
     return jnp.where(has[:, None], 2.0 * v_wall - mean, v_wall)

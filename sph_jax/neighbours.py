@@ -174,34 +174,26 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
     )
 
 
+def _brute_force_mask(scene: Scene, x, rows) -> np.ndarray:
+    """``(len(rows), N)`` bool: pairs within the cut-off, no self, no wall-wall pairs."""
+    length = np.subtract(scene.box_hi, scene.box_lo)
+    d = x[rows, None, :] - x[None]
+    d = np.where(scene.periodic, d - length * np.round(d / length), d)
+    ok = (d * d).sum(-1) < scene.cutoff**2
+    ok[np.arange(len(rows)), rows] = False
+    wall = np.arange(x.shape[0]) >= scene.n_fluid
+    return ok & ~(wall[rows][:, None] & wall[None])
+
+
 def brute_force_counts(scene: Scene, x) -> np.ndarray:
-    """Neighbour counts per particle by all pairs (numpy, chunked)."""
+    """Neighbour counts per particle by all pairs (numpy, in row blocks)."""
     x = np.asarray(x, dtype=np.float64)
     n = x.shape[0]
-    out = np.zeros(n, np.int64)
-    length = np.subtract(scene.box_hi, scene.box_lo)
-    for s in range(0, n, 1024):
-        d = x[s:s + 1024, None, :] - x[None]
-        d = np.where(scene.periodic, d - length * np.round(d / length), d)
-        r2 = (d * d).sum(-1)
-        ok = r2 < scene.cutoff**2
-        ii = np.arange(s, min(s + 1024, n))
-        ok[np.arange(len(ii)), ii] = False
-        wall = np.arange(n) >= scene.n_fluid
-        ok &= ~(wall[ii][:, None] & wall[None])
-        out[s:s + 1024] = ok.sum(1)
-    return out
+    return np.concatenate([_brute_force_mask(scene, x, np.arange(s, min(s + 1024, n))).sum(1)
+                           for s in range(0, n, 1024)])
 
 
 def brute_force_pairs(scene: Scene, x) -> set:
     """All interacting ``(i, j)`` pairs by exhaustive search (for tests)."""
     x = np.asarray(x, dtype=np.float64)
-    n = x.shape[0]
-    length = np.subtract(scene.box_hi, scene.box_lo)
-    d = x[:, None, :] - x[None]
-    d = np.where(scene.periodic, d - length * np.round(d / length), d)
-    ok = (d * d).sum(-1) < scene.cutoff**2
-    np.fill_diagonal(ok, False)
-    wall = np.arange(n) >= scene.n_fluid
-    ok &= ~(wall[:, None] & wall[None])
-    return set(zip(*np.nonzero(ok)))
+    return set(zip(*np.nonzero(_brute_force_mask(scene, x, np.arange(x.shape[0])))))

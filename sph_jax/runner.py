@@ -134,13 +134,11 @@ def relax(scene: Scene, state: State, params: Params, n_steps: int) -> State:
         z = s.v.at[:nf].set(0.0)  # keep the rates: they drive the next shift
         return eqx.tree_at(lambda q: (q.v, q.vt), s, (z, z))
 
-    carry = initialise(scene, still(state), params)
-
-    def body(c, _):
+    def damped(c):
         s, nl = step(c, params)
-        return (still(s), nl), None
+        return still(s), nl
 
-    (final, _), _ = jax.lax.scan(body, carry, None, length=n_steps)
+    (final, _), _ = scan_steps(damped, initialise(scene, still(state), params), n_steps, None)
     return eqx.tree_at(lambda q: (q.t, q.step), final,
                        (jnp.zeros_like(final.t), jnp.zeros_like(final.step)))
 

@@ -90,7 +90,6 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     xij_f = nbl.displacement(scene, x[:nf, None, :], _gather(x, idx_f))
     pf = pair_geometry(kern, dim, h, idx_f, xij_f, n)
     v_wall = wall_velocity(scene, state.kind[nf:], params)
-    v_all = jnp.concatenate([state.v[:nf], v_wall])
     m_f = m[:nf]
 
     # --- density -----------------------------------------------------------------
@@ -98,6 +97,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_half=None
     if scene.density == "summation":
         rho_f = density_summation(pf, m_f, kern.w(jnp.zeros(()), h, dim))
     else:
+        v_all = jnp.concatenate([state.v[:nf], v_wall])
         drho = continuity_density_rate(pf, v_all[:nf], _gather(v_all, pf.j), _gather(m, pf.j))
         rho_f = rho_half + 0.5 * params.dt * drho
     p_f = tait_pressure(rho_f, params.rho0, params.c0, scene.gamma, params.p_offset)
