@@ -6,14 +6,25 @@ Kernels are radial, ``W = sigma_d / h^d * f(q)`` with ``q = r / h``, and vanish
 for ``q >= support``. The normalisation constants ``sigma_d`` are derived so that
 ``int W dV = 1``; ``tests/test_kernels.py`` checks every one by quadrature.
 
-References:
+References (seed thesis equation numbers in brackets; every constant was
+re-derived by quadrature, not copied):
+  * Lucy quartic: Lucy 1977, AJ 82:1013 [thesis 3.37-3.38], support h.
   * Cubic B-spline: Monaghan & Lattanzio 1985, A&A 149:135, eq. (21).
   * Quintic spline: Morris 1996, PhD thesis (Monash), also Morris, Fox & Zhu
     1997 JCP 136:214, eq. (4) (1-D constant 1/120; 2-D 7/(478 pi); 3-D 1/(120 pi)).
   * Wendland C2 / C4: Wendland 1995, Adv. Comput. Math. 4:389; scaling to
     support 2h as in Dehnen & Aly 2012, MNRAS 425:1068, Table 1.
-  * Gaussian: Gingold & Monaghan 1977; truncated at 3h and renormalised by the
-    mass outside the cut-off so that the truncated kernel integrates to one.
+  * Gaussian: Gingold & Monaghan 1977, Monaghan 1992 [thesis 3.39-3.41]; truncated
+    at 3h and renormalised by the mass outside the cut-off so that the truncated
+    kernel integrates to one. The thesis's 3-D constant 1/(16 pi^1.5 h^3) is a
+    misprint for 1/(pi^1.5 h^3).
+  * Quartic spline: Morris 1994, PhD thesis (Monash) [thesis 3.44-3.45], support 2.5h.
+  * "New quartic": Liu, Liu & Lam 2003, Comput. Struct. 81:1183 [thesis 3.48-3.49],
+    support 2h. NOTE: as published it is negative for 1.696 < q < 2 (it equals
+    (2 - q)^2 (1/6 + q/6 - 5 q^2 / 32)); kept as published.
+  Thesis 3.42-3.43 (cubic) and 3.46-3.47 (quintic) are the same kernels as
+  "cubic" and "quintic" here (cubic: Liu's 2/3 - R^2 + R^3/2 form is 2/3 of the
+  Monaghan form, with 3/2 of its constant).
 """
 
 from __future__ import annotations
@@ -149,6 +160,50 @@ def _gauss_df(q):
     return -2.0 * q * jnp.exp(-(q**2))
 
 
+# --- Lucy quartic, support h (Lucy 1977; thesis 3.37-3.38) -----------------------
+def _lucy_f(q):
+    return (1.0 + 3.0 * q) * (1.0 - q) ** 3
+
+
+def _lucy_df(q):
+    return -12.0 * q * (1.0 - q) ** 2
+
+
+_LUCY_SIGMA = {1: 5.0 / 4.0, 2: 5.0 / math.pi, 3: 105.0 / (16.0 * math.pi)}
+
+
+# --- quartic spline, support 2.5h (Morris 1994; thesis 3.44-3.45) -----------------
+def _p4(x):
+    return jnp.maximum(x, 0.0) ** 4
+
+
+def _dp4(x):
+    return 4.0 * jnp.maximum(x, 0.0) ** 3
+
+
+def _quartic_f(q):
+    return _p4(2.5 - q) - 5.0 * _p4(1.5 - q) + 10.0 * _p4(0.5 - q)
+
+
+def _quartic_df(q):
+    return -_dp4(2.5 - q) + 5.0 * _dp4(1.5 - q) - 10.0 * _dp4(0.5 - q)
+
+
+_QUARTIC_SIGMA = {1: 1.0 / 24.0, 2: 96.0 / (1199.0 * math.pi), 3: 1.0 / (20.0 * math.pi)}
+
+
+# --- "new quartic", support 2h (Liu, Liu & Lam 2003; thesis 3.48-3.49) ------------
+def _newq_f(q):
+    return 2.0 / 3.0 - 9.0 / 8.0 * q**2 + 19.0 / 24.0 * q**3 - 5.0 / 32.0 * q**4
+
+
+def _newq_df(q):
+    return -9.0 / 4.0 * q + 19.0 / 8.0 * q**2 - 5.0 / 8.0 * q**3
+
+
+_NEWQ_SIGMA = {1: 1.0, 2: 15.0 / (7.0 * math.pi), 3: 315.0 / (208.0 * math.pi)}
+
+
 def _make(name, sigma, f, df, support):
     w, dw = _radial(sigma, f, df, support)
     return Kernel(name=name, w=w, dw_dr=dw, support=support)
@@ -162,6 +217,9 @@ KERNELS: dict[str, Kernel] = {
         _make("quintic", _QUINTIC_SIGMA, _quintic_f, _quintic_df, 3.0),
         _make("cubic", _CUBIC_SIGMA, _cubic_f, _cubic_df, 2.0),
         _make("gaussian", _GAUSS_SIGMA, _gauss_f, _gauss_df, _GAUSS_CUT),
+        _make("lucy", _LUCY_SIGMA, _lucy_f, _lucy_df, 1.0),
+        _make("quartic", _QUARTIC_SIGMA, _quartic_f, _quartic_df, 2.5),
+        _make("new_quartic", _NEWQ_SIGMA, _newq_f, _newq_df, 2.0),
     )
 }
 

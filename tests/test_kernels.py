@@ -31,9 +31,22 @@ def test_compact_support_positive_monotone(name, dim):
     dw = np.asarray(k.dw_dr(jnp.asarray(r), h, dim))
     outside = r >= k.support * h
     assert np.all(w[outside] == 0.0) and np.all(dw[outside] == 0.0)
+    assert w[0] > 0
+    if name == "new_quartic":
+        return  # the published kernel has a small negative lobe: see the test below
     assert np.all(w >= 0.0)
     assert np.all(dw <= 1e-12)
-    assert w[0] > 0
+
+
+def test_new_quartic_negative_lobe_is_the_published_kernel():
+    # Liu, Liu & Lam 2003: f = 2/3 - 9/8 R^2 + 19/24 R^3 - 5/32 R^4
+    #   = (2 - R)^2 (1/6 + R/6 - 5 R^2 / 32), negative for 1.696 < R < 2.
+    k = KERNELS["new_quartic"]
+    q = np.linspace(0.0, 2.0, 2001)
+    f = np.asarray(k.w(jnp.asarray(q), 1.0, 1))  # sigma_1 = 1
+    assert abs(f.min() + 0.0015833) < 1e-6 and abs(q[f.argmin()] - 1.8) < 1e-3
+    root = (1 / 6 + math.sqrt(1 / 36 + 4 * 5 / 32 / 6)) / (2 * 5 / 32)
+    assert np.all(f[q < root - 1e-3] > 0) and np.all(f[(q > root + 1e-3) & (q < 2)] < 0)
 
 
 @pytest.mark.parametrize("name", sorted(KERNELS))
