@@ -43,6 +43,7 @@ class Status(enum.IntFlag):
     NONFINITE = 4
     DENSITY_RANGE = 8
     ESCAPED = 16
+    SMOOTHING_LENGTH = 32
 
 
 _STATUS_TEXT = {
@@ -51,6 +52,7 @@ _STATUS_TEXT = {
     Status.NONFINITE: "non-finite value (NaN/inf) in positions, velocities or density",
     Status.DENSITY_RANGE: "density ratio rho/rho0 outside the allowed range",
     Status.ESCAPED: "fluid particle left the domain (through a wall)",
+    Status.SMOOTHING_LENGTH: "smoothing length grew past Scene.h_max (grid cut-off too short)",
 }
 
 
@@ -62,9 +64,13 @@ def describe_status(code: int) -> str:
     return "; ".join(t for bit, t in _STATUS_TEXT.items() if code & bit)
 
 
-DENSITY_SCHEMES = ("summation", "continuity")
-PRESSURE_FORMS = ("adami", "monaghan")
-WALL_MODELS = ("adami", "none")
+DENSITY_SCHEMES = ("summation", "continuity", "normalised")
+PRESSURE_FORMS = ("adami", "monaghan", "symmetric")
+VISCOSITY_FORMS = ("morris", "strain_rate", "none")
+WALL_MODELS = ("adami", "virtual", "none")
+EQUATIONS_OF_STATE = ("tait", "artificial")
+INTEGRATORS = ("kdk", "leapfrog", "euler")
+SMOOTHING_LENGTHS = ("constant", "density", "rate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,13 +88,41 @@ class Scene:
         particle has moved more than ``skin / 2`` since the last build.
       neighbour_capacity: neighbours stored per particle (static buffer size).
       cell_capacity: particles stored per grid cell.
-      density: "summation" (Adami 2013 eq. 7) or "continuity" (Monaghan 1992 eq. 3.1).
-      pressure_form: "adami" (Adami 2013 eq. 8 inter-particle pressure) or
-        "monaghan" (symmetric p/rho^2 form, Monaghan 1992 eq. 3.3).
-      viscosity: Morris 1997 laminar viscosity on/off.
+      density: "summation" (Adami 2013 eq. 7; thesis 4.8), "continuity"
+        (Monaghan 1992 eq. 3.1; thesis 5.12) or "normalised" (Randles & Libersky
+        1996; thesis 4.14, CSPM 3.68 applied to the density).
+      pressure_form: "adami" (Adami 2013 eq. 8 inter-particle pressure),
+        "monaghan" (p/rho^2 form, Monaghan 1992 eq. 3.3; thesis 4.20) or
+        "symmetric" ((p_i + p_j) / (rho_i rho_j); thesis 4.17 / 4.21).
+      viscosity: "morris" (Morris 1997 eq. 8), "strain_rate" (viscous stress
+        from the SPH strain-rate tensor; thesis 4.21-4.27) or "none". ``True`` /
+        ``False`` are accepted for "morris" / "none".
+      artificial_viscosity: Monaghan 1992 eq. 4.1-4.2 Pi_ij with traced
+        ``Params.alpha``, ``Params.beta`` (thesis 5.12).
+      energy: integrate the specific internal energy (thesis 4.7 / 5.12); a
+        diagnostic with these barotropic equations of state.
+      xsph: XSPH velocity smoothing of the advection velocity (Monaghan 1989
+        eq. 2.4) with ``Params.xsph_eps``.
+      eos: "tait" (B = c0^2 rho0 / gamma; Monaghan 1994 eq. 3.3) or "artificial"
+        (p = c0^2 rho; Morris 1997, Liu & Liu 2003's "form 2").
+      integrator: "kdk" (kick-drift-kick), "leapfrog" (thesis 5.9-5.15) or
+        "euler" (symplectic Euler, thesis 5.5).
+      smoothing_length: "constant", "density" (h = h0 (rho0 / rho)^(1/d), thesis
+        5.1) or "rate" (dh/dt = -h / (d rho) drho/dt, thesis 5.2). Variable h
+        must stay below ``h_max`` (else ``Status.SMOOTHING_LENGTH``; the runner
+        grows ``h_max`` and reruns the chunk).
+      kernel_correction: CSPM kernel normalisation (Chen, Beraun & Carney 1999;
+        thesis 3.68) of the density and wall interpolations.
+      gradient_correction: CSPM / Bonet-Lok gradient correction (thesis 3.70, in
+        matrix form) of every kernel gradient seen by fluid particles.
       transport_velocity: Adami, Hu & Adams 2013 transport-velocity formulation.
       body_force: constant body force on/off.
-      wall_model: "adami" (generalized wall BC, Adami 2012) or "none".
+      wall_model: "adami" (generalized wall BC, Adami 2012), "virtual" (the
+        thesis's virtual particles: they take part in every sum with their own
+        summed density and prescribed velocity; Liu & Liu 2003 sec. 4.4.3) or "none".
+      wall_repulsion: Lennard-Jones-type repulsion of fluid by wall particles
+        (Monaghan 1994 eq. 4.1; Liu & Liu 2003) with ``Params.repulsion_strength``
+        and ``Params.repulsion_radius``.
       gamma: Tait exponent (1 is the linear equation of state).
       lid_direction: unit vector of the moving-wall velocity.
       density_bounds: allowed rho/rho0 range; outside it the run is stopped.
@@ -110,10 +144,19 @@ class Scene:
     cell_capacity: int = 16
     density: str = "summation"
     pressure_form: str = "adami"
-    viscosity: bool = True
+    viscosity: str = "morris"
+    artificial_viscosity: bool = False
+    energy: bool = False
+    xsph: bool = False
+    eos: str = "tait"
+    integrator: str = "kdk"
+    smoothing_length: str = "constant"
+    kernel_correction: bool = False
+    gradient_correction: bool = False
     transport_velocity: bool = True
     body_force: bool = False
     wall_model: str = "adami"
+    wall_repulsion: bool = False
     gamma: float = 1.0
     lid_direction: tuple = (1.0, 0.0)
     density_bounds: tuple = (0.5, 2.0)
@@ -121,6 +164,8 @@ class Scene:
     fluid_hi: tuple | None = None
 
     def __post_init__(self):
+        if self.viscosity is True or self.viscosity is False:  # old boolean spelling
+            object.__setattr__(self, "viscosity", "morris" if self.viscosity else "none")
         if self.dim not in (2, 3):
             raise ValueError(f"dim must be 2 or 3, got dim={self.dim!r}")
         for name in ("n_fluid", "n_wall", "n_moving"):
@@ -150,6 +195,13 @@ class Scene:
         _choice("density", self.density, DENSITY_SCHEMES)
         _choice("pressure_form", self.pressure_form, PRESSURE_FORMS)
         _choice("wall_model", self.wall_model, WALL_MODELS)
+        _choice("viscosity", self.viscosity, VISCOSITY_FORMS)
+        _choice("eos", self.eos, EQUATIONS_OF_STATE)
+        _choice("integrator", self.integrator, INTEGRATORS)
+        _choice("smoothing_length", self.smoothing_length, SMOOTHING_LENGTHS)
+        if self.eos == "artificial" and self.gamma != 1.0:
+            raise ValueError(f"gamma applies to eos='tait' only, got gamma={self.gamma!r} "
+                             "with eos='artificial'")
         if not self.gamma >= 1.0:
             raise ValueError(f"gamma must be >= 1, got gamma={self.gamma!r}")
         for ax, p in enumerate(self.periodic):
@@ -214,6 +266,9 @@ class Params(eqx.Module):
       p_background: background pressure of the transport-velocity formulation
         (Adami, Hu & Adams 2013, eq. 13) [Pa].
       p_offset: constant added to the equation of state (chi in Adami 2013 eq. 10) [Pa].
+      xsph_eps: XSPH constant epsilon (Monaghan 1989; 0.5 typical, Liu & Liu use 0.3).
+      repulsion_strength: D of the wall repulsion (Monaghan 1994 eq. 4.1) [m^2/s^2].
+      repulsion_radius: r0, its cut-off (the wall particle spacing) [m].
     """
 
     h: Array = eqx.field(converter=_as_float)
@@ -227,6 +282,9 @@ class Params(eqx.Module):
     beta: Array = eqx.field(converter=_as_float, default=0.0)
     p_background: Array = eqx.field(converter=_as_float, default=0.0)
     p_offset: Array = eqx.field(converter=_as_float, default=0.0)
+    xsph_eps: Array = eqx.field(converter=_as_float, default=0.5)
+    repulsion_strength: Array = eqx.field(converter=_as_float, default=0.0)
+    repulsion_radius: Array = eqx.field(converter=_as_float, default=0.0)
 
 
 class State(eqx.Module):
@@ -242,7 +300,13 @@ class State(eqx.Module):
       kind: ``(N,)`` int32 ``Kind`` codes.
       dvdt: ``(N, dim)`` acceleration from the last force evaluation [m/s^2].
       dvtdt: ``(N, dim)`` background-pressure (transport) acceleration [m/s^2].
-      drhodt: ``(N,)`` density rate for the continuity scheme [kg/m^3/s].
+      drhodt: ``(N,)`` density rate (continuity scheme or ``smoothing_length="rate"``)
+        [kg/m^3/s].
+      e, dedt: ``(N,)`` specific internal energy [J/kg] and its rate (zero unless
+        ``Scene.energy``).
+      h: ``(N,)`` per-particle smoothing length [m] (used only with a variable
+        ``Scene.smoothing_length``; set from ``Params.h`` by ``initialise``).
+      v_xsph: ``(N, dim)`` XSPH correction to the advection velocity [m/s].
       t: scalar time [s]; step: scalar int32 step count.
       status: scalar int32 ``Status`` bits; fail_step: first step with a bit set (-1 if none).
     """
@@ -257,14 +321,21 @@ class State(eqx.Module):
     dvdt: Array
     dvtdt: Array
     drhodt: Array
+    e: Array
+    dedt: Array
+    h: Array
+    v_xsph: Array
     t: Array
     step: Array
     status: Array
     fail_step: Array
 
     @staticmethod
-    def create(x, v, rho, m, kind, p=None) -> State:
-        """A state at t = 0 with zero rates; arrays are validated for shape."""
+    def create(x, v, rho, m, kind, p=None, e=None) -> State:
+        """A state at t = 0 with zero rates; arrays are validated for shape.
+
+        ``h`` is set to zero here and filled from ``Params.h`` by ``initialise``.
+        """
         x = _as_float(x)
         n, dim = x.shape
         v = _as_float(v)
@@ -272,8 +343,9 @@ class State(eqx.Module):
         m = _as_float(m)
         kind = jnp.asarray(kind, dtype=jnp.int32)
         p = jnp.zeros_like(rho) if p is None else _as_float(p)
+        e = jnp.zeros_like(rho) if e is None else _as_float(e)
         for name, arr, shape in (("v", v, (n, dim)), ("rho", rho, (n,)), ("m", m, (n,)),
-                                 ("kind", kind, (n,)), ("p", p, (n,))):
+                                 ("kind", kind, (n,)), ("p", p, (n,)), ("e", e, (n,))):
             if arr.shape != shape:
                 raise ValueError(
                     f"{name} must have shape {shape} to match x of shape {x.shape}, "
@@ -282,6 +354,7 @@ class State(eqx.Module):
         return State(
             x=x, v=v, vt=v, rho=rho, p=p, m=m, kind=kind,
             dvdt=jnp.zeros_like(x), dvtdt=jnp.zeros_like(x), drhodt=jnp.zeros_like(rho),
+            e=e, dedt=jnp.zeros_like(rho), h=jnp.zeros_like(rho), v_xsph=jnp.zeros_like(x),
             t=jnp.zeros((), x.dtype), step=jnp.zeros((), jnp.int32),
             status=jnp.zeros((), jnp.int32), fail_step=jnp.full((), -1, jnp.int32),
         )

@@ -12,8 +12,10 @@ Design after jax-md's ``partition.py``:
 * ``update(scene, nl, x)`` reuses the list while no particle has moved more than
   ``scene.skin / 2`` since the last build (Verlet list), otherwise rebuilds.
 
-Pairs between two wall particles are never stored: walls only need fluid
-neighbours (pressure / velocity extrapolation, Adami et al. 2012 eqs. 22-28).
+Pairs between two wall particles are not stored for the generalized wall BC:
+its walls only need fluid neighbours (pressure / velocity extrapolation, Adami
+et al. 2012 eqs. 22-28). The thesis's virtual walls (``wall_model="virtual"``)
+sum their density and strain rate over walls too, so they keep wall-wall pairs.
 
 NOTE: the topology (which pairs interact) is not differentiable; positions are
 passed through ``lax.stop_gradient`` before the search. Distances used by the
@@ -113,7 +115,9 @@ def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourLis
     i = jnp.arange(n, dtype=jnp.int32)[:, None]
     is_wall_i = i >= scene.n_fluid
     is_wall_j = cand >= scene.n_fluid
-    mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2) & ~(is_wall_i & is_wall_j)
+    mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2)
+    if scene.wall_model != "virtual":
+        mask = mask & ~(is_wall_i & is_wall_j)
     return _compact(scene, cand, mask, x, cell_overflow, n_builds)
 
 
@@ -175,12 +179,15 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
 
 
 def _brute_force_mask(scene: Scene, x, rows) -> np.ndarray:
-    """``(len(rows), N)`` bool: pairs within the cut-off, no self, no wall-wall pairs."""
+    """``(len(rows), N)`` bool: pairs within the cut-off, no self, no wall-wall pairs
+    (except for virtual walls)."""
     length = np.subtract(scene.box_hi, scene.box_lo)
     d = x[rows, None, :] - x[None]
     d = np.where(scene.periodic, d - length * np.round(d / length), d)
     ok = (d * d).sum(-1) < scene.cutoff**2
     ok[np.arange(len(rows)), rows] = False
+    if scene.wall_model == "virtual":
+        return ok
     wall = np.arange(x.shape[0]) >= scene.n_fluid
     return ok & ~(wall[rows][:, None] & wall[None])
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from . import neighbours as nbl
 from .core import Params, Scene, State, Status, describe_status
+from .corrections import smoothing_length_from_density
 from .step import evaluate_rates, make_step
 
 __all__ = ["simulate", "initialise", "relax", "run", "RunResult", "kinetic_energy",
@@ -48,10 +49,20 @@ def kinetic_energy(scene: Scene, state: State):
 
 
 def initialise(scene: Scene, state: State, params: Params):
-    """Build the neighbour list and evaluate densities and rates at ``state``."""
+    """Build the neighbour list and evaluate densities and rates at ``state``.
+
+    A variable smoothing length starts from ``Params.h`` (thesis 5.2) or from
+    the initial density (5.1); walls keep ``Params.h``.
+    """
+    nf = scene.n_fluid
+    if scene.smoothing_length != "constant":
+        h = jnp.full_like(state.rho, params.h)
+        if scene.smoothing_length == "density":
+            h = h.at[:nf].set(smoothing_length_from_density(params.h, params.rho0,
+                                                            state.rho[:nf], scene.dim))
+        state = eqx.tree_at(lambda s: s.h, state, h)
     nl = nbl.build(scene, state.x)
-    rho_half = state.rho[: scene.n_fluid]
-    return evaluate_rates(scene, state, nl, params, rho_half), nl
+    return evaluate_rates(scene, state, nl, params, state.rho[:nf], kick=0.0), nl
 
 
 @functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
@@ -189,8 +200,9 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
 
     Frames (every ``save_every`` steps, which must divide ``chunk_steps``; the
     step count is rounded up to a multiple of it) are kept up to a failure.
-    On neighbour overflow the scene's capacities grow by 1.5x and the chunk is
-    rerun from its start state (a recompile); any other failure stops the run
+    On neighbour overflow the scene's capacities grow by 1.5x (on a smoothing
+    length past ``h_max``, ``h_max`` grows by 1.25x) and the chunk is rerun from
+    its start state (a recompile); any other failure stops the run
     with ``message`` naming the step and the cause (``throw=True`` raises
     ``SimulationError`` carrying the partial result instead).
     """
@@ -226,12 +238,12 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
             run_s += elapsed
             timed += k
         code = int(new.status)
-        if code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW):
+        if code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH):
             if n_realloc >= max_reallocations:
                 failed = True
                 message = f"neighbour buffers still overflow after {n_realloc} reallocations"
                 break
-            scene = _grow(scene, code)
+            scene = _grow(scene, code, state.x)
             n_realloc += 1
             first = True  # a new scene recompiles
             continue  # rerun the chunk from its start state
@@ -282,7 +294,12 @@ def _energy_rate(times, energies, w):
     return float(abs(new - old) / (new * span))
 
 
-def _grow(scene: Scene, code: int) -> Scene:
+def _grow(scene: Scene, code: int, x) -> Scene:
+    """Larger buffers after an overflow; a smoothing length past ``h_max`` grows
+    the grid cut-off by 1.25x and re-sizes the buffers for it at ``x``."""
+    if code & Status.SMOOTHING_LENGTH:
+        scene = nbl.allocate(scene.replace(h_max=1.25 * scene.h_max), x)
+        code &= ~int(Status.SMOOTHING_LENGTH)
     kw = {}
     if code & Status.NEIGHBOUR_OVERFLOW:
         kw["neighbour_capacity"] = int(math.ceil(scene.neighbour_capacity * 1.5)) + 1

@@ -299,11 +299,13 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
         else:
             run_s, timed = run_s + elapsed, timed + chunk_steps
         codes = np.asarray(new.status)
-        if np.any(codes & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW)):
+        grow = Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
+        if np.any(codes & grow):
             if n_realloc >= max_reallocations:
                 raise RuntimeError(f"neighbour buffers still overflow after {n_realloc} "
                                    "reallocations")
-            scene = _grow(scene, int(np.bitwise_or.reduce(codes)))
+            x_all = np.asarray(states.x).reshape(-1, scene.n, scene.dim)
+            scene = _grow(scene, int(np.bitwise_or.reduce(codes)), x_all[0])
             ke = jax.jit(jax.vmap(lambda s, sc=scene: kinetic_energy(sc, s)))
             n_realloc, first = n_realloc + 1, True
             continue  # rerun the chunk for the whole batch from its start states

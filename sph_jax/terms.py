@@ -31,14 +31,17 @@ __all__ = [
     "pair_geometry",
     "wall_pair_geometry",
     "density_summation",
+    "density_normalised",
     "continuity_density_rate",
     "pressure_pair",
     "pressure_monaghan_pair",
+    "pressure_symmetric_pair",
     "viscous_morris_pair",
     "transport_background_pair",
     "transport_stress_pair",
     "pressure_acceleration",
     "pressure_acceleration_monaghan",
+    "pressure_acceleration_symmetric",
     "viscous_acceleration_morris",
     "transport_background_acceleration",
     "transport_stress_acceleration",
@@ -105,6 +108,24 @@ def density_summation(pairs: Pairs, m_i, w0):
     return m_i * (w0 + jnp.sum(pairs.w, axis=1))
 
 
+def density_normalised(pairs: Pairs, m_i, rho_i, m_j, rho_j, w0):
+    """Normalised summation density (Randles & Libersky 1996; thesis 4.14):
+
+    rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij, self term included,
+
+    with rho_j of the previous step in the denominator. (Thesis 4.14 prints
+    m_j / rho_i there, which would make the right side rho_i identically: a
+    misprint; Liu & Liu 2003's code uses rho_j.) The Shepard denominator makes
+    a truncated support (a free surface, one layer of virtual wall particles)
+    recover rho0 instead of a density deficit.
+    Args: m_i, rho_i ``(T,)``; m_j, rho_j ``(T, K)``; w0 = W(0, h) (scalar or ``(T,)``).
+    """
+    rho_j = jnp.where(pairs.mask, rho_j, 1.0)  # padded slots hold 0: never divide by it
+    num = m_i * w0 + jnp.sum(m_j * pairs.w, axis=1)
+    den = m_i / rho_i * w0 + jnp.sum(jnp.where(pairs.mask, m_j / rho_j, 0.0) * pairs.w, axis=1)
+    return num / den
+
+
 def continuity_density_rate(pairs: Pairs, v_i, v_j, m_j):
     """drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij (Monaghan 1992 eq. 3.1).
 
@@ -132,11 +153,21 @@ def pressure_pair(pairs: Pairs, m_i, rho_i, p_i, vol_i, rho_j, p_j, vol_j):
 
 
 def pressure_monaghan_pair(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
-    """Per-pair symmetric pressure acceleration, Monaghan 1992 ARA&A 30:543 eq. (3.3):
+    """Per-pair symmetric pressure acceleration, Monaghan 1992 ARA&A 30:543 eq. (3.3)
+    (thesis 4.20 / 4.22 term I):
 
     a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij.   Returns ``(T, K, dim)``.
     """
     coef = m_j * ((p_i / rho_i**2)[:, None] + p_j / rho_j**2)
+    return -jnp.where(pairs.mask, coef, 0.0)[..., None] * pairs.grad_w
+
+
+def pressure_symmetric_pair(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
+    """Per-pair pressure acceleration of thesis eq. (4.17) / (4.21) term I:
+
+    a_i = -sum_j m_j (p_i + p_j) / (rho_i rho_j) grad_i W_ij.   Returns ``(T, K, dim)``.
+    """
+    coef = m_j * (p_i[:, None] + p_j) / (rho_i[:, None] * rho_j)
     return -jnp.where(pairs.mask, coef, 0.0)[..., None] * pairs.grad_w
 
 
@@ -199,6 +230,7 @@ def _summed(pair_fn):
 
 pressure_acceleration = _summed(pressure_pair)
 pressure_acceleration_monaghan = _summed(pressure_monaghan_pair)
+pressure_acceleration_symmetric = _summed(pressure_symmetric_pair)
 viscous_acceleration_morris = _summed(viscous_morris_pair)
 transport_background_acceleration = _summed(transport_background_pair)
 transport_stress_acceleration = _summed(transport_stress_pair)

@@ -1,0 +1,244 @@
+"""The force evaluation: densities, pressures and rates at given positions.
+
+``evaluate_rates`` composes the terms chosen in the ``Scene``; a term that is
+off is not traced. Rows are targets, columns neighbour slots (see ``terms``).
+Only fluid rows get accelerations; wall rows get what the wall model needs
+(extrapolated pressure and no-slip velocity for the generalized wall BC,
+summed density and strain rate for the thesis's virtual particles).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from . import eos
+from . import neighbours as nbl
+from .boundary import extrapolate_wall_pressure, extrapolate_wall_velocity
+from .core import Kind, Params, Scene, State
+from .corrections import (
+    correct_gradients,
+    gradient_correction_matrix,
+    shepard_filter,
+    wall_repulsion_pair,
+    xsph_velocity,
+)
+from .kernels import get_kernel
+from .stress import (
+    artificial_viscosity_monaghan_pair,
+    energy_rate,
+    strain_rate,
+    viscous_heating,
+    viscous_strain_rate_pair,
+)
+from .terms import (
+    continuity_density_rate,
+    density_normalised,
+    density_summation,
+    pair_geometry,
+    pressure_monaghan_pair,
+    pressure_pair,
+    pressure_symmetric_pair,
+    transport_background_pair,
+    transport_stress_pair,
+    viscous_morris_pair,
+    wall_pair_geometry,
+)
+
+__all__ = ["evaluate_rates", "wall_velocity"]
+
+
+def wall_velocity(scene: Scene, kind, params: Params):
+    """Prescribed velocity of wall particles ``(Nw, dim)``: lid speed on moving walls."""
+    direction = jnp.asarray(scene.lid_direction, params.lid_velocity.dtype)
+    moving = (kind == Kind.MOVING_WALL)[:, None]
+    return jnp.where(moving, params.lid_velocity * direction, 0.0)
+
+
+def _gather(values, idx):
+    """values ``(N, ...)`` gathered at ``idx`` ``(T, K)``; sentinel slots read zeros."""
+    pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
+    return pad[idx]
+
+
+def _rows(scene: Scene, kern, state: State, params: Params, nl, lo: int, hi: int,
+          gradients: bool):
+    """Pair geometry of rows ``lo:hi``, the pair smoothing length and W(0, h_i)."""
+    x, n = state.x, scene.n
+    idx = nl.idx[lo:hi]
+    xij = nbl.displacement(scene, x[lo:hi, None, :], _gather(x, idx))
+    if scene.smoothing_length == "constant":
+        h, h_self = params.h, params.h
+    else:  # pair smoothing length h_ij = (h_i + h_j) / 2 (Liu & Liu 2003 eq. 4.84)
+        h_self = state.h[lo:hi]
+        h = jnp.where(idx < n, 0.5 * (h_self[:, None] + _gather(state.h, idx)), h_self[:, None])
+    geom = pair_geometry if gradients else wall_pair_geometry
+    pairs = geom(kern, scene.dim, h, idx, xij, n)
+    return pairs, h, kern.w(jnp.zeros((), x.dtype), h_self, scene.dim)
+
+
+def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
+                   kick: float = 0.5, v_eval=None, rho_eval=None) -> State:
+    """Densities, pressures and rates at ``state.x``.
+
+    Args:
+      state: positions at the new time; ``state.v`` / ``state.vt`` the fluid's
+        (half-step) velocities.
+      nl: a neighbour list valid for ``state.x``.
+      rho_start: continuity scheme: fluid density at the start of the final
+        kick; the new density is ``rho_start + kick dt drho/dt``.
+      v_eval: fluid velocity the rates see, ``(Nf, dim)`` (default ``state.v``;
+        the leap-frog passes its predicted v(t), thesis 5.14).
+      rho_eval: fluid density for the pressure (leap-frog prediction), default
+        the new density.
+    Returns the state with ``rho, p, dvdt, dvtdt, drhodt, dedt, v_xsph`` (and
+    the walls' velocity) updated.
+    """
+    kern = get_kernel(scene.kernel)
+    n, nf, dim = scene.n, scene.n_fluid, scene.dim
+    nw = n - nf
+    x, m, dt = state.x, state.m, params.dt
+    v_wall = wall_velocity(scene, state.kind[nf:], params)
+    v_f = state.v[:nf] if v_eval is None else v_eval
+    m_f, rho_prev = m[:nf], state.rho
+
+    pf, h_f, w0_f = _rows(scene, kern, state, params, nl, 0, nf, True)
+    if scene.gradient_correction:  # volumes of the previous step: densities come next
+        inv_m = gradient_correction_matrix(pf, _gather(m / rho_prev, pf.j))
+        pf = correct_gradients(pf, inv_m)
+    m_j = _gather(m, pf.j)
+
+    # --- density ---------------------------------------------------------------
+    drho = jnp.zeros((nf,), x.dtype)
+    if scene.density == "continuity" or scene.smoothing_length == "rate":
+        v_all = jnp.concatenate([v_f, v_wall])
+        drho = continuity_density_rate(pf, v_f, _gather(v_all, pf.j), m_j)
+    if scene.density == "summation":
+        rho_f = density_summation(pf, m_f, w0_f)
+    elif scene.density == "normalised":
+        rho_f = density_normalised(pf, m_f, rho_prev[:nf], m_j, _gather(rho_prev, pf.j), w0_f)
+    else:
+        rho_f = rho_start + kick * dt * drho
+    if scene.kernel_correction:  # Shepard / CSPM filter of the density (thesis 3.68)
+        rho_c = jnp.concatenate([rho_f, rho_prev[nf:]])
+        rho_f = shepard_filter(pf, w0_f, rho_f, m_f / rho_f, _gather(rho_c, pf.j),
+                               _gather(m / rho_c, pf.j))
+    p_f = eos.pressure(scene, rho_f if rho_eval is None else rho_eval, params)
+
+    # --- walls -------------------------------------------------------------------
+    need_eps = scene.viscosity == "strain_rate"
+    pw = None
+    if nw and scene.wall_model != "none":
+        pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n, need_eps)
+    if pw is not None and scene.wall_model == "adami":
+        fluid_mask = pw.j < nf  # walls only ever list fluid neighbours
+        feats = jnp.concatenate([p_f[:, None], rho_f[:, None], v_f], axis=1)
+        g = _gather(feats, jnp.where(fluid_mask, pw.j, nf))
+        g_minus_a = params.body_force if scene.body_force else jnp.zeros((dim,), x.dtype)
+        p_w = extrapolate_wall_pressure(pw, fluid_mask, g[..., 0], g[..., 1], g_minus_a)
+        rho_w = eos.density_from_pressure(scene, p_w, params)
+        v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall)
+    elif pw is not None:  # virtual particles: own summed density, prescribed velocity
+        m_wj = _gather(m, pw.j)
+        if scene.density == "summation":
+            rho_w = density_summation(pw, m[nf:], w0_w)
+        else:
+            rho_w = density_normalised(pw, m[nf:], rho_prev[nf:], m_wj,
+                                       _gather(rho_prev, pw.j), w0_w)
+        p_w = eos.pressure(scene, rho_w, params)
+        v_w = v_wall
+    else:
+        rho_w = jnp.broadcast_to(params.rho0, (nw,)).astype(x.dtype)
+        p_w = eos.pressure(scene, rho_w, params)
+        v_w = v_wall
+    rho = jnp.concatenate([rho_f, rho_w])
+    p = jnp.concatenate([p_f, p_w])
+    vol = m / rho
+    v_eff = jnp.concatenate([v_f, v_w])  # what neighbours see (mirrored no-slip for Adami)
+
+    # --- strain rate (thesis 4.27) for every particle a fluid particle can see ----
+    eps = None
+    if need_eps:
+        eps_f = strain_rate(pf, _gather(vol, pf.j), v_f, _gather(v_eff, pf.j))
+        if pw is not None:
+            eps_w = strain_rate(pw, _gather(vol, pw.j), v_w, _gather(v_eff, pw.j))
+        else:
+            eps_w = jnp.zeros((nw, dim, dim), x.dtype)
+        eps = jnp.concatenate([eps_f, eps_w])
+
+    # --- momentum for fluid targets -------------------------------------------------
+    # Per-particle columns gathered once; V = m / rho gathered rather than divided
+    # per pair (divisions dominated the pair arithmetic, see terms.py).
+    cols = [rho[:, None], p[:, None], vol[:, None], v_eff]
+    if scene.transport_velocity:
+        dv_f = state.vt[:nf] - state.v[:nf]  # v~ - v; zero on walls, so their A vanishes
+        cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), x.dtype)]))
+    if scene.artificial_viscosity:
+        cols.append(eos.sound_speed(scene, rho, params)[:, None])
+    if eps is not None:
+        cols.append(eps.reshape(n, dim * dim))
+    feats = _gather(jnp.concatenate(cols, axis=1), pf.j)
+    rho_j = jnp.where(pf.mask, feats[..., 0], 1.0)  # never divide by a padded zero
+    p_j, vol_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3:3 + dim]
+    c = 3 + dim
+    vol_f = vol[:nf]
+
+    if scene.pressure_form == "adami":
+        cons = pressure_pair(pf, m_f, rho_f, p_f, vol_f, rho_j, p_j, vol_j)
+    elif scene.pressure_form == "monaghan":
+        cons = pressure_monaghan_pair(pf, rho_f, p_f, m_j, rho_j, p_j)
+    else:
+        cons = pressure_symmetric_pair(pf, rho_f, p_f, m_j, rho_j, p_j)
+    if scene.transport_velocity:
+        dv_j = feats[..., c:c + dim]
+        c += dim
+    if scene.artificial_viscosity:
+        c_f = eos.sound_speed(scene, rho_f, params)
+        cons = cons + artificial_viscosity_monaghan_pair(
+            pf, h_f, params.alpha, params.beta, c_f, feats[..., c], rho_f, rho_j, v_f, v_j, m_j)
+        c += 1
+    visc = None
+    if scene.viscosity == "morris":
+        visc = viscous_morris_pair(pf, h_f, params.nu, rho_f, v_f, m_j, rho_j, v_j)
+    elif scene.viscosity == "strain_rate":
+        eps_j = feats[..., c:c + dim * dim].reshape(feats.shape[:2] + (dim, dim))
+        form = "symmetric" if scene.pressure_form == "symmetric" else "monaghan"
+        visc = viscous_strain_rate_pair(pf, params.nu, m_j, rho_f, rho_j, eps[:nf], eps_j,
+                                        form=form)
+    acc = cons if visc is None else cons + visc
+    if scene.transport_velocity:
+        acc = acc + transport_stress_pair(pf, m_f, rho_f, v_f, dv_f, vol_f, rho_j, v_j, dv_j,
+                                          vol_j)
+        dvtdt = jnp.sum(transport_background_pair(pf, m_f, vol_f, vol_j, params.p_background),
+                        axis=1)
+    else:
+        dvtdt = jnp.zeros((nf, dim), x.dtype)
+    if scene.wall_repulsion:
+        acc = acc + wall_repulsion_pair(pf, pf.j >= nf, params.repulsion_strength,
+                                        params.repulsion_radius)
+    dvdt = jnp.sum(acc, axis=1)
+    if scene.body_force:
+        dvdt = dvdt + params.body_force
+
+    zero_f = jnp.zeros((nf,), x.dtype)
+    dedt = zero_f
+    if scene.energy:  # thesis 4.7 / 5.12
+        dedt = energy_rate(v_f, v_j, cons)
+        if scene.viscosity == "morris":
+            dedt = dedt + energy_rate(v_f, v_j, visc)
+        elif scene.viscosity == "strain_rate":
+            dedt = dedt + viscous_heating(params.nu, eps[:nf])
+    v_xsph = state.v_xsph
+    if scene.xsph:
+        v_xsph = jnp.concatenate([xsph_velocity(pf, params.xsph_eps, rho_f, v_f, m_j, rho_j, v_j),
+                                  jnp.zeros((nw, dim), x.dtype)])
+
+    zw, zw1 = jnp.zeros((nw, dim), x.dtype), jnp.zeros((nw,), x.dtype)
+    return State(
+        x=x, v=jnp.concatenate([state.v[:nf], v_wall]),
+        vt=jnp.concatenate([state.vt[:nf], v_wall]),
+        rho=rho, p=p, m=m, kind=state.kind,
+        dvdt=jnp.concatenate([dvdt, zw]), dvtdt=jnp.concatenate([dvtdt, zw]),
+        drhodt=jnp.concatenate([drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
+        h=state.h, v_xsph=v_xsph,
+        t=state.t, step=state.step, status=state.status, fail_step=state.fail_step,
+    )
