@@ -28,11 +28,17 @@ __all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfu
 
 
 def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
-    """``(N, dim)`` velocities: fluid as is, walls 2 v_prescribed - Shepard mean of fluid."""
+    """``(N, dim)`` velocities: fluid as is, walls 2 v_prescribed - Shepard mean of fluid.
+
+    Virtual walls (``wall_model="virtual"``) sit on the wall line and carry
+    their prescribed velocity as they are.
+    """
     kern = get_kernel(scene.kernel)
     nf = scene.n_fluid
     if scene.n == nf:
         return state.v
+    if scene.wall_model == "virtual":
+        return jnp.concatenate([state.v[:nf], wall_velocity(scene, state.kind[nf:], params)])
     xw, xf = state.x[nf:], state.x[:nf]
     w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)  # all pairs
     vw = wall_velocity(scene, state.kind[nf:], params)

@@ -17,10 +17,15 @@ import jax
 __all__ = ["main", "run_cavity", "run_cavity_sweep"]
 
 
-def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, steady_tol=0.01,
+def run_cavity(*, re=100.0, nx=None, out="cavity_out", t_end=None, t_min=None, steady_tol=0.01,
                average_time=5.0, vtk=False, progress=True, x64=False, scheme="modern",
                **setup_options):
-    """Run the cavity, analyse it, write every output; returns the summary dict."""
+    """Run the cavity, analyse it, write every output; returns the summary dict.
+
+    Times are in L/U; ``t_end`` / ``t_min`` default to ``cavity.run_times(re)``
+    (40 and 10 at Re = 100, about a diffusion time at low Re). ``nx`` defaults
+    to the scheme's (50 modern, 40 thesis).
+    """
     import jax
 
     if x64:
@@ -32,15 +37,18 @@ def run_cavity(*, re=100.0, nx=50, out="cavity_out", t_end=40.0, t_min=10.0, ste
     from .cases import cavity
     from .runner import run
 
-    length = setup_options.get("length", 1.0)
-    lid = setup_options.get("lid_velocity", 1.0)
     scene, state, params = cavity.setup(re=re, nx=nx, scheme=scheme, **setup_options)
+    length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+    nx = int(round(scene.n_fluid ** 0.5))
+    t_end_d, t_min_d = cavity.run_times(re)
+    t_end = t_end_d if t_end is None else t_end
+    t_min = t_min_d if t_min is None else t_min
     os.makedirs(out, exist_ok=True)  # only once the input is known to be valid
     dt = float(params.dt)
     t_unit = length / lid
     chunk = max(10, int(round(t_unit / dt / 10)) * 10)  # ~ one time unit L/U per chunk
     save_every = chunk // 10
-    print(f"cavity Re = {re:g}, nx = {nx}: {scene.n_fluid} fluid + "
+    print(f"cavity Re = {re:g}, nx = {nx}, scheme {scheme}: {scene.n_fluid} fluid + "
           f"{scene.n_wall + scene.n_moving} wall particles, dt = {dt:.4g}, "
           f"kernel {scene.kernel}, h = {float(params.h):.4g}, c0 = {float(params.c0):.4g}")
     t0 = time.perf_counter()
@@ -172,14 +180,18 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("cavity", help="lid-driven cavity to steady state, plots and errors")
     c.add_argument("--re", type=float, default=100.0, help="Reynolds number (default 100)")
-    c.add_argument("--nx", type=int, default=50, help="fluid particles per side (default 50)")
+    c.add_argument("--nx", type=int, default=None,
+                   help="fluid particles per side (default: 50 modern, 40 thesis)")
     c.add_argument("--out", default="cavity_out", help="output directory")
-    c.add_argument("--scheme", default="modern", help="method preset (default modern)")
+    c.add_argument("--scheme", default="modern", choices=["modern", "thesis"],
+                   help="method preset: modern (default) or the seed thesis's (Liu & Liu 2003)")
     c.add_argument("--kernel", default=None, help="kernel name (default: the scheme's)")
     c.add_argument("--h-factor", type=float, default=None, help="h / dx")
     c.add_argument("--c0-factor", type=float, default=None, help="c0 / U")
-    c.add_argument("--t-end", type=float, default=40.0, help="max time in L/U (default 40)")
-    c.add_argument("--t-min", type=float, default=10.0, help="earliest steady stop, in L/U")
+    c.add_argument("--t-end", type=float, default=None,
+                   help="max time in L/U (default min(40, 2 Re + 1))")
+    c.add_argument("--t-min", type=float, default=None,
+                   help="earliest steady stop in L/U (default min(10, Re / 2))")
     c.add_argument("--steady-tol", type=float, default=0.01,
                    help="steady when |dE/dt| / E < tol (per L/U) between 3-chunk window means")
     c.add_argument("--average-time", type=float, default=5.0,

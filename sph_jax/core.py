@@ -218,6 +218,12 @@ class Scene:
         return tuple(lo), tuple(hi)
 
     @property
+    def wall_wall_pairs(self) -> bool:
+        """Whether neighbour lists keep wall-wall pairs: virtual walls sum their
+        density and strain rate over walls too."""
+        return self.wall_model == "virtual"
+
+    @property
     def n(self) -> int:
         return self.n_fluid + self.n_wall + self.n_moving
 

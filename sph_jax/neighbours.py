@@ -116,7 +116,7 @@ def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourLis
     is_wall_i = i >= scene.n_fluid
     is_wall_j = cand >= scene.n_fluid
     mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2)
-    if scene.wall_model != "virtual":
+    if not scene.wall_wall_pairs:
         mask = mask & ~(is_wall_i & is_wall_j)
     return _compact(scene, cand, mask, x, cell_overflow, n_builds)
 
@@ -186,7 +186,7 @@ def _brute_force_mask(scene: Scene, x, rows) -> np.ndarray:
     d = np.where(scene.periodic, d - length * np.round(d / length), d)
     ok = (d * d).sum(-1) < scene.cutoff**2
     ok[np.arange(len(rows)), rows] = False
-    if scene.wall_model == "virtual":
+    if scene.wall_wall_pairs:
         return ok
     wall = np.arange(x.shape[0]) >= scene.n_fluid
     return ok & ~(wall[rows][:, None] & wall[None])

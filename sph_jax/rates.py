@@ -130,11 +130,15 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     if nw and scene.wall_model != "none":
         pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n, need_eps)
     if pw is not None and scene.wall_model == "adami":
-        fluid_mask = pw.j < nf  # walls only ever list fluid neighbours
+        fluid_mask = pw.j < nf  # extrapolate from the fluid neighbours only
         feats = jnp.concatenate([p_f[:, None], rho_f[:, None], v_f], axis=1)
         g = _gather(feats, jnp.where(fluid_mask, pw.j, nf))
         g_minus_a = params.body_force if scene.body_force else jnp.zeros((dim,), x.dtype)
         p_w = extrapolate_wall_pressure(pw, fluid_mask, g[..., 0], g[..., 1], g_minus_a)
+        # a wall particle out of the fluid's reach keeps the pressure of rho0 (the
+        # extrapolation returns 0 there, which the artificial EOS maps to rho = 0)
+        reached = jnp.any(fluid_mask & (pw.w > 0), axis=1)
+        p_w = jnp.where(reached, p_w, eos.pressure(scene, params.rho0, params))
         rho_w = eos.density_from_pressure(scene, p_w, params)
         v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall)
     elif pw is not None:  # virtual particles: own summed density, prescribed velocity
@@ -159,7 +163,17 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     eps = None
     if need_eps:
         eps_f = strain_rate(pf, _gather(vol, pf.j), v_f, _gather(v_eff, pf.j))
-        if pw is not None:
+        if pw is not None and scene.wall_model == "adami":
+            # Dummy layers see only part of the fluid and mirrored velocities whose
+            # strain rate has the wrong slope across the wall: give them the Shepard
+            # mean of the fluid's strain rate instead (zero normal gradient of the
+            # stress, first order at the wall), as Adami 2012 extrapolates pressure.
+            wf = jnp.where(pw.j < nf, pw.w, 0.0)
+            e_j = _gather(eps_f.reshape(nf, dim * dim), jnp.where(pw.j < nf, pw.j, nf))
+            tot = jnp.sum(wf, axis=1)
+            eps_w = (jnp.sum(wf[..., None] * e_j, axis=1)
+                     / jnp.where(tot > 0, tot, 1.0)[:, None]).reshape(nw, dim, dim)
+        elif pw is not None:  # virtual walls: own sum over fluid and wall neighbours
             eps_w = strain_rate(pw, _gather(vol, pw.j), v_w, _gather(v_eff, pw.j))
         else:
             eps_w = jnp.zeros((nw, dim, dim), x.dtype)

@@ -9,6 +9,15 @@ Default method ("modern"): quintic spline with h = dx (support 3 dx,
 3 wall layers), summation density, linear equation of state with c0 = 10 U,
 Morris viscosity, transport-velocity formulation with p_b = rho0 c0^2, kick-
 drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
+
+``scheme="thesis"`` is the seed thesis's set-up (chapter 5.3, after Liu & Liu
+2003 sec. 4.5): L = 1e-3 m, water, 40 x 40 fluid particles and one layer of
+8 nx = 320 virtual particles at dx/2 on the walls, Gaussian kernel with h = dx,
+normalised summation density, p/rho^2 momentum form with the strain-rate
+viscous stress, artificial equation of state p = c0^2 rho, Lennard-Jones wall
+repulsion, leap-frog with dt = 5e-5 s (or the stable dt where that is
+smaller). Any ``Scene`` field can be overridden with ``scene_options`` to mix
+the two methods.
 """
 
 from __future__ import annotations
@@ -20,7 +29,10 @@ from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
 from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
-__all__ = ["setup", "sound_speed_factor", "run_times", "GHIA_VORTEX_RE100"]
+__all__ = ["setup", "setup_thesis", "sound_speed_factor", "run_times", "GHIA_VORTEX_RE100",
+           "SCHEMES"]
+
+SCHEMES = ("modern", "thesis")
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
@@ -50,13 +62,27 @@ def run_times(re: float, *, t_end: float = 40.0, t_min: float = 10.0):
     return min(t_end, 2.0 * re + 1.0), min(t_min, 0.5 * re)
 
 
-def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
+def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", **options):
+    """Scene, initial state and parameters of the cavity for a method preset.
+
+    ``scheme="modern"`` (default, ``nx`` = 50): ``setup_modern``;
+    ``scheme="thesis"`` (``nx`` = 40): ``setup_thesis``. ``options`` go to that
+    function. Returns ``(scene, state, params)``.
+    """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {list(SCHEMES)}, got scheme={scheme!r}")
+    if scheme == "thesis":
+        return setup_thesis(re, 40 if nx is None else nx, **options)
+    return setup_modern(re, 50 if nx is None else nx, **options)
+
+
+def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
           h_factor: float = 1.0, c0_factor: float | None = None, pb_factor: float = 1.0,
           cfl: float = 0.9, length: float = 1.0, lid_velocity: float = 1.0,
           rho0: float = 1.0, density: str = "summation", transport_velocity: bool = True,
           pressure_form: str = "adami", gamma: float = 1.0, skin_factor: float = 0.3,
-          scheme: str = "modern"):
-    """Scene, initial state and parameters of the cavity.
+          **scene_options):
+    """Scene, initial state and parameters of the cavity, modern method.
 
     Args:
       re: Reynolds number U L / nu (> 0).
@@ -69,12 +95,10 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
       length, lid_velocity, rho0: physical scales (1, 1, 1 is nondimensional;
         e.g. 1e-3 m, 0.1 m/s, 1000 kg/m^3 for water at Re = 100).
       skin_factor: Verlet skin / dx.
-      scheme: "modern" (only scheme so far).
+      scene_options: any other ``Scene`` field (e.g. ``viscosity="strain_rate"``).
     Returns:
       ``(scene, state, params)``.
     """
-    if scheme != "modern":
-        raise ValueError(f"scheme must be one of ['modern'], got scheme={scheme!r}")
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
     for name, val in (("h_factor", h_factor), ("cfl", cfl), ("length", length),
@@ -110,12 +134,105 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         wall_model="adami", gamma=gamma, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
     )
-    scene = nbl.allocate(scene, x)
+    scene = nbl.allocate(_override(scene, scene_options), x)
     params = Params(
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2,
     )
     params = with_dt(params, stable_dt(scene, params, lid_velocity, cfl=cfl))
+    state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
+                         m=np.full(n, rho0 * dx * dx), kind=kind)
+    return scene, state, params
+
+
+def _override(scene: Scene, options: dict) -> Scene:
+    unknown = sorted(set(options) - set(Scene.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown cavity option(s) {unknown}; valid Scene fields are "
+                         f"{sorted(Scene.__dataclass_fields__)}")
+    return scene.replace(**options)
+
+
+def virtual_wall_points(nx: int, length: float):
+    """The thesis's virtual particles (Liu & Liu 2003's ``virt_part``): one layer at
+    dx/2 spacing on the four walls, 8 nx in all. Returns ``(fixed, lid)`` arrays:
+    the lid row y = L has 2 nx + 1 points corners included, the bottom 2 nx + 1,
+    each side wall 2 nx - 1."""
+    s = np.arange(2 * nx + 1) * (0.5 * length / nx)
+    inner = s[1:-1]
+    lid = np.stack([s, np.full_like(s, length)], axis=1)
+    bottom = np.stack([s, np.zeros_like(s)], axis=1)
+    left = np.stack([np.zeros_like(inner), inner], axis=1)
+    right = np.stack([np.full_like(inner, length), inner], axis=1)
+    return np.concatenate([bottom, left, right]), lid
+
+
+def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
+                 h_factor: float = 1.0, c0_factor: float = 10.0, cfl: float = 0.9,
+                 dt_max: float = 5e-5, length: float = 1e-3, rho0: float = 1000.0,
+                 nu: float = 1e-6, xsph: bool = False, xsph_eps: float = 0.3,
+                 repulsion_factor: float = 1.0, skin_factor: float = 0.3, **scene_options):
+    """The seed thesis's cavity (chapter 5.3; Liu & Liu 2003 sec. 4.5), SI units.
+
+    Args:
+      re: Reynolds number; the lid speed is U = re nu / L (thesis 5.3).
+      nx: fluid particles per side (thesis: 40); 8 nx virtual wall particles.
+      kernel, h_factor: thesis: Gaussian, h = dx.
+      c0_factor: c0 / U of the artificial equation of state p = c0^2 rho. The
+        thesis does not state it; 10 is Liu & Liu's c = 0.01 m/s at U = 1e-3 m/s
+        (Mach 0.1). ``None`` applies the modern scheme's rule
+        (``sound_speed_factor``), which is wrong for this method: with one layer
+        of virtual particles the truncated kernel sums push the fluid off the
+        walls with an acceleration ~0.8 c0^2 / dx (the background pressure
+        c0^2 rho0 of this equation of state), and at c0 = 80 U (Re = 1, nx = 40)
+        that opened a gap under the lid and the vortex centre went to (0.26, 0.86).
+      dt_max: the thesis's time step 5e-5 s, used where it is stable; at higher
+        Re the CFL rule (``stable_dt`` at ``cfl``) is smaller and is used.
+      xsph, xsph_eps: XSPH on/off (Liu & Liu's code has it on with 0.3; the
+        thesis does not mention it, so it is off by default).
+      repulsion_factor: Lennard-Jones strength D = factor * c0^2 with the cut-off
+        r0 = dx / 2 (the virtual spacing, Liu & Liu's rr0). D ~ c0^2 keeps the
+        repulsion's stiffness inside the acoustic time-step limit; Liu & Liu's
+        D = 0.01 m^2/s^2 at U = 1e-3 m/s is 1.6x this at Re = 1.
+      scene_options: any ``Scene`` field to override (mix with modern parts).
+    Returns ``(scene, state, params)``.
+    """
+    re = positive("re", re)
+    nx = positive_int("nx", nx, minimum=4)
+    for name, val in (("h_factor", h_factor), ("cfl", cfl), ("dt_max", dt_max),
+                      ("length", length), ("rho0", rho0), ("nu", nu),
+                      ("repulsion_factor", repulsion_factor)):
+        positive(name, val)
+    dx = length / nx
+    h = h_factor * dx
+    lid_velocity = re * nu / length
+    if c0_factor is None:
+        c0_factor = sound_speed_factor(re, nx, h_factor=h_factor)
+    positive("c0_factor", c0_factor)
+    c0 = c0_factor * lid_velocity
+    fluid = grid_points((nx, nx), dx, (0.0, 0.0))
+    fixed, lid = virtual_wall_points(nx, length)
+    x = np.concatenate([fluid, fixed, lid])
+    kind = np.concatenate([np.full(len(fluid), Kind.FLUID), np.full(len(fixed), Kind.WALL),
+                           np.full(len(lid), Kind.MOVING_WALL)])
+    n = len(x)
+    pad = dx
+    scene = Scene(
+        dim=2, n_fluid=len(fluid), n_wall=len(fixed), n_moving=len(lid),
+        box_lo=(-pad, -pad), box_hi=(length + pad, length + pad), periodic=(False, False),
+        kernel=kernel, h_max=h, skin=skin_factor * dx, density="normalised",
+        pressure_form="monaghan", viscosity="strain_rate", eos="artificial",
+        integrator="leapfrog", transport_velocity=False, wall_model="virtual",
+        wall_repulsion=True, xsph=xsph, lid_direction=(1.0, 0.0),
+        fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
+    )
+    scene = nbl.allocate(_override(scene, scene_options), x)
+    params = Params(
+        h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
+        body_force=np.zeros(2), xsph_eps=xsph_eps,
+        repulsion_strength=repulsion_factor * c0**2, repulsion_radius=0.5 * dx,
+    )
+    params = with_dt(params, min(dt_max, stable_dt(scene, params, lid_velocity, cfl=cfl)))
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)
     return scene, state, params

@@ -37,14 +37,21 @@ def analytic_velocity(y, t, *, nu, force, width=1.0, n_terms=200):
 def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "quintic",
           h_factor: float = 1.0, c0_factor: float = 10.0, cfl: float = 0.9, width: float = 1.0,
           rho0: float = 1.0, length_factor: float = 0.5, transport_velocity: bool = False,
-          pb_factor: float = 1.0, density: str = "summation", pressure_form: str = "adami"):
+          pb_factor: float = 1.0, density: str = "summation", pressure_form: str = "adami",
+          walls: str = "dummy", **scene_options):
     """Scene, state and params of the channel.
 
     Args:
       nu: kinematic viscosity; u_max: steady centreline speed (sets F = 8 nu u_max / L^2).
       nx: fluid particles across the channel (dx = L / nx).
       length_factor: periodic length / L (at least 3 grid cells are enforced).
+      walls: "dummy" (layers of dummy particles covering the support, generalized
+        wall BC) or "virtual" (the seed thesis's single layer of virtual particles
+        at dx/2 on each wall line, with Lennard-Jones repulsion D = c0^2, r0 = dx/2).
+      scene_options: any other ``Scene`` field (e.g. ``viscosity="strain_rate"``).
     """
+    if walls not in ("dummy", "virtual"):
+        raise ValueError(f"walls must be one of ['dummy', 'virtual'], got walls={walls!r}")
     nu, u_max = positive("nu", nu), positive("u_max", u_max)
     nx = positive_int("nx", nx, minimum=4)
     for name, val in (("h_factor", h_factor), ("c0_factor", c0_factor), ("cfl", cfl),
@@ -58,8 +65,14 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     cut = get_kernel(kernel).support * h + 0.3 * dx
     nl = max(int(round(length_factor * nx)), int(np.ceil(3 * cut / dx)) + 1)
     fluid = grid_points((nl, nx), dx, (0.0, 0.0))
-    bottom = grid_points((nl, layers), dx, (0.0, -layers * dx))
-    top = grid_points((nl, layers), dx, (0.0, width))
+    if walls == "virtual":
+        xs = np.arange(2 * nl) * 0.5 * dx
+        bottom = np.stack([xs, np.zeros_like(xs)], axis=1)
+        top = np.stack([xs, np.full_like(xs, width)], axis=1)
+        layers = 1
+    else:
+        bottom = grid_points((nl, layers), dx, (0.0, -layers * dx))
+        top = grid_points((nl, layers), dx, (0.0, width))
     x = np.concatenate([fluid, bottom, top])
     n = len(x)
     kind = np.concatenate([np.full(len(fluid), Kind.FLUID), np.full(2 * len(bottom), Kind.WALL)])
@@ -73,10 +86,16 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
         wall_model="adami", gamma=1.0, fluid_lo=(0.0, 0.0), fluid_hi=(nl * dx, width),
         density=density, pressure_form=pressure_form,
     )
-    scene = nbl.allocate(scene, x)
+    if walls == "virtual":
+        scene = scene.replace(wall_model="virtual", wall_repulsion=True)
+    unknown = sorted(set(scene_options) - set(Scene.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown Scene option(s) {unknown}")
+    scene = nbl.allocate(scene.replace(**scene_options), x)
     params = Params(h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.array([force, 0.0]),
-                    p_background=pb_factor * rho0 * c0**2 if transport_velocity else 0.0)
+                    p_background=pb_factor * rho0 * c0**2 if transport_velocity else 0.0,
+                    repulsion_strength=c0**2, repulsion_radius=0.5 * dx)
     params = with_dt(params, stable_dt(scene, params, u_max, cfl=cfl))
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)

@@ -1,0 +1,306 @@
+"""The seed thesis's toolbox (Liu & Liu 2003): every Scene option changes the result,
+options that are off are not traced, and the terms reproduce what they approximate."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sph_jax
+from sph_jax import neighbours as nbl
+from sph_jax.cases import cavity
+from sph_jax.corrections import (
+    correct_gradients,
+    gradient_correction_matrix,
+    shepard_filter,
+    wall_repulsion_pair,
+)
+from sph_jax.eos import artificial_density, artificial_pressure
+from sph_jax.kernels import get_kernel
+from sph_jax.runner import initialise
+from sph_jax.step import complete, drift
+from sph_jax.stress import artificial_viscosity_monaghan_pair, strain_rate
+from sph_jax.terms import density_normalised, density_summation, pair_geometry
+
+NX = 12
+
+
+def _perturbed_cavity(seed=0, **scene_options):
+    scene, state, params = cavity.setup(re=100.0, nx=NX, **scene_options)
+    rng = np.random.default_rng(seed)
+    dx = 1.0 / NX
+    x = np.asarray(state.x).copy()
+    x[: scene.n_fluid] += rng.uniform(-0.1, 0.1, (scene.n_fluid, 2)) * dx
+    return scene, eqx.tree_at(lambda s: s.x, state, jnp.asarray(x)), params
+
+
+def _run(scene, state, params, n=30):
+    out, _ = sph_jax.simulate(scene, state, params, n)
+    assert int(out.status) == 0, sph_jax.describe_status(int(out.status))
+    return out
+
+
+OPTIONS = [
+    dict(density="normalised"), dict(density="continuity"),
+    dict(pressure_form="monaghan"), dict(pressure_form="symmetric"),
+    dict(viscosity="strain_rate"), dict(viscosity="none"),
+    dict(artificial_viscosity=True), dict(xsph=True), dict(eos="artificial"),
+    dict(integrator="leapfrog"), dict(integrator="euler"),
+    dict(smoothing_length="density", h_max=1.3 / NX),
+    dict(smoothing_length="rate", h_max=1.3 / NX),
+    dict(kernel_correction=True), dict(gradient_correction=True),
+    dict(wall_repulsion=True), dict(kernel="gaussian"), dict(kernel="new_quartic"),
+    dict(kernel="quartic"), dict(kernel="cubic"),
+]
+
+
+@pytest.fixture(scope="module")
+def baseline():
+    scene, state, params = _perturbed_cavity()
+    return _run(scene, state, params)
+
+
+@pytest.mark.parametrize("opts", OPTIONS, ids=lambda o: "-".join(f"{k}={v}" for k, v in o.items()))
+def test_every_option_changes_the_result(baseline, opts):
+    scene, state, params = _perturbed_cavity(**opts)
+    # the constants of the optional terms: nonzero so that the term acts
+    params = eqx.tree_at(lambda p: (p.alpha, p.beta, p.repulsion_strength, p.repulsion_radius),
+                         params, (jnp.asarray(0.5), jnp.asarray(0.5), jnp.asarray(1.0),
+                                  jnp.asarray(1.2 / NX)))
+    out = _run(scene, state, params)
+    nf = scene.n_fluid
+    dv = float(jnp.max(jnp.abs(out.v[:nf] - baseline.v[:nf])))
+    dx = float(jnp.max(jnp.abs(out.x[:nf] - baseline.x[:nf])))
+    assert dv > 1e-6 or dx > 1e-8, (dv, dx)
+
+
+def test_energy_equation_integrates_e_and_leaves_the_flow_alone(baseline):
+    scene, state, params = _perturbed_cavity(energy=True)
+    out = _run(scene, state, params)
+    nf = scene.n_fluid
+    np.testing.assert_array_equal(np.asarray(out.v), np.asarray(baseline.v))
+    # viscous heating and compression work: e has changed, mostly upwards (dissipation)
+    assert float(jnp.max(jnp.abs(out.e[:nf]))) > 1e-6
+    assert float(jnp.sum(out.m[:nf] * out.e[:nf])) > 0
+    assert float(jnp.max(jnp.abs(baseline.e))) == 0.0
+
+
+def _step_jaxpr(scene, state, params):
+    """jaxpr of one step (drift, list update, complete) from an initialised state."""
+    state, nl = initialise(scene, state, params)
+
+    def one(state, params):
+        mid, rho0 = drift(scene, state, params)
+        return complete(scene, state, mid, nbl.update(scene, nl, mid.x), params, rho0)
+
+    return state, jax.make_jaxpr(one)(state, params)
+
+
+def _consumers(closed, leaf_index):
+    """Primitive names of the equations that read input leaf ``leaf_index``."""
+    jaxpr = closed.jaxpr
+    var = jaxpr.invars[leaf_index]
+    return {e.primitive.name + ":" + str(e.params.get("name", "")) for e in jaxpr.eqns
+            if any(v is var for v in e.invars)}
+
+
+def _leaf_index(tree, getter, which):
+    leaves = jax.tree_util.tree_leaves(tree)
+    target = getter(tree[which])
+    offset = len(jax.tree_util.tree_leaves(tree[0])) if which == 1 else 0
+    sub = jax.tree_util.tree_leaves(tree[which])
+    return offset + next(i for i, leaf in enumerate(sub) if leaf is target), len(leaves)
+
+
+@pytest.mark.parametrize("option, getter, which", [
+    ("energy", lambda s: s.e, 0),
+    ("energy", lambda s: s.dedt, 0),
+    ("xsph", lambda s: s.v_xsph, 0),
+    ("xsph", lambda p: p.xsph_eps, 1),
+    ("smoothing_length", lambda s: s.h, 0),
+    ("artificial_viscosity", lambda p: p.alpha, 1),
+    ("wall_repulsion", lambda p: p.repulsion_strength, 1),
+])
+def test_options_that_are_off_are_not_traced(option, getter, which):
+    """With the option off its inputs are only carried (the freeze-on-failure
+    select), never computed with; with it on they are."""
+    on_value = {"energy": True, "xsph": True, "smoothing_length": "rate",
+                "artificial_viscosity": True, "wall_repulsion": True}[option]
+    for value, expect_used in ((None, False), (on_value, True)):
+        kw = {} if value is None else {option: value}
+        if option == "smoothing_length" and value is not None:
+            kw["h_max"] = 1.3 / NX
+        scene, state, params = _perturbed_cavity(**kw)
+        state, jaxpr = _step_jaxpr(scene, state, params)
+        idx, _ = _leaf_index((state, params), getter, which)
+        used = _consumers(jaxpr, idx) - {"select_n:", "jit:_where"}
+        assert bool(used) == expect_used, (option, value, used)
+
+
+def test_cspm_gradient_correction_is_absent_when_off():
+    def has_solve(**kw):
+        scene, state, params = _perturbed_cavity(**kw)
+        return "triangular_solve" in str(_step_jaxpr(scene, state, params)[1])  # M^-1
+
+    assert not has_solve() and has_solve(gradient_correction=True)
+
+
+def _cloud(n=9, jitter=0.0, seed=0, kernel="quintic"):
+    """A 2-D square patch of particles (free edges) and all-pairs geometry."""
+    dx = 1.0 / n
+    g = (np.arange(n) + 0.5) * dx
+    x = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    x = x + np.random.default_rng(seed).uniform(-jitter, jitter, x.shape) * dx
+    N = len(x)
+    idx = np.array([[j for j in range(N) if j != i] for i in range(N)])
+    xij = x[:, None, :] - x[idx]
+    pairs = pair_geometry(get_kernel(kernel), 2, 1.0 * dx, jnp.asarray(idx), jnp.asarray(xij), N)
+    return x, idx, pairs, dx
+
+
+def test_strain_rate_of_a_linear_field_is_exact_with_gradient_correction():
+    x, idx, pairs, dx = _cloud(jitter=0.2)
+    a = np.array([[0.3, 1.7], [-0.4, -0.3]])  # v = A x, div = 0
+    v = x @ a.T
+    vol = jnp.full(idx.shape, dx * dx)
+    exact = a + a.T - 2.0 / 3.0 * np.trace(a) * np.eye(2)
+    centre = np.all(np.abs(x - 0.5) < 0.2, axis=1)
+    raw = np.asarray(strain_rate(pairs, vol, jnp.asarray(v), jnp.asarray(v)[idx]))
+    corrected = correct_gradients(pairs, gradient_correction_matrix(pairs, vol))
+    cor = np.asarray(strain_rate(corrected, vol, jnp.asarray(v), jnp.asarray(v)[idx]))
+    assert np.max(np.abs(cor - exact)) < 1e-10  # everywhere, free edges included
+    assert np.max(np.abs(raw - exact)) > 0.1  # the edges are wrong without it
+    assert np.max(np.abs(raw[centre] - exact)) < 0.35  # a 20 % jittered interior: ~20 %
+
+
+def test_normalised_density_recovers_rho0_on_a_truncated_support():
+    x, idx, pairs, dx = _cloud()
+    n = len(x)
+    m = jnp.full((n,), dx * dx)
+    w0 = get_kernel("quintic").w(jnp.zeros(()), dx, 2)
+    rho_sum = np.asarray(density_summation(pairs, m, w0))
+    rho_n = np.asarray(density_normalised(pairs, m, jnp.ones(n), m[idx], jnp.ones(idx.shape), w0))
+    corner = np.argmin(np.sum(x, 1))
+    assert rho_sum[corner] < 0.7  # summation: most of the support is empty
+    np.testing.assert_allclose(rho_n, 1.0, rtol=1e-12)
+    f = shepard_filter(pairs, w0, jnp.full((n,), 2.5), m / 1.0, jnp.full(idx.shape, 2.5), m[idx])
+    np.testing.assert_allclose(np.asarray(f), 2.5, rtol=1e-12)  # thesis 3.68: exact for constants
+
+
+def test_artificial_viscosity_acts_on_approaching_pairs_only_and_alpha_zero_is_valid():
+    x, idx, pairs, dx = _cloud()
+    n = len(x)
+    ones = jnp.ones(idx.shape)
+    for sign in (-1.0, 1.0):  # compression, expansion
+        v = sign * (x - 0.5)
+        def acc(alpha, beta, v=v):
+            return artificial_viscosity_monaghan_pair(
+                pairs, dx, alpha, beta, jnp.ones(n), ones, jnp.ones(n), ones,
+                jnp.asarray(v), jnp.asarray(v)[idx], ones * dx * dx)
+        a = np.asarray(acc(1.0, 2.0))
+        if sign < 0:
+            assert np.max(np.abs(a)) > 0
+            g = jax.grad(lambda al: jnp.sum(acc(al, 0.0) ** 2))(0.0)  # alpha = 0: finite
+            assert np.isfinite(g)
+            assert float(jnp.max(jnp.abs(acc(0.0, 0.0)))) == 0.0
+        else:
+            assert np.max(np.abs(a)) == 0.0
+
+
+def test_wall_repulsion_is_repulsive_inside_r0_and_zero_outside():
+    r = jnp.array([[0.3, 0.5, 0.99, 1.0, 1.5]])
+    xij = jnp.stack([r, jnp.zeros_like(r)], -1)
+    pairs = pair_geometry(get_kernel("cubic"), 2, 1.0, jnp.zeros((1, 5), jnp.int32), xij, 2)
+    f = np.asarray(wall_repulsion_pair(pairs, jnp.ones((1, 5), bool), 2.0, 1.0))[0, :, 0]
+    assert np.all(f[:3] > 0) and np.all(f[3:] == 0)
+    np.testing.assert_allclose(f[1], 2.0 * (2.0**12 - 2.0**4) * 0.5 / 0.25)
+
+
+def test_artificial_equation_of_state():
+    rho = jnp.array([990.0, 1000.0, 1010.0])
+    p = artificial_pressure(rho, 0.01)
+    np.testing.assert_allclose(np.asarray(p), 1e-4 * np.asarray(rho))
+    np.testing.assert_allclose(np.asarray(artificial_density(p, 0.01)), np.asarray(rho))
+
+
+def test_variable_h_past_h_max_is_caught_and_the_runner_grows_the_grid():
+    """The grid cut-off must cover every h: a tight h_max overflows, the runner grows
+    it and reruns, and the result equals a run that had room from the start."""
+    kw = dict(smoothing_length="density")
+    scene, state, params = _perturbed_cavity(**kw, h_max=1.0 / NX)
+    out, _ = sph_jax.simulate(scene, state, params, 40)
+    assert int(out.status) & int(sph_jax.Status.SMOOTHING_LENGTH)
+    res = sph_jax.run(scene, state, params, n_steps=40, chunk_steps=40, progress=False)
+    assert not res.failed and res.scene.h_max > scene.h_max and res.n_reallocations >= 1
+    roomy = scene.replace(h_max=res.scene.h_max)
+    roomy = nbl.allocate(roomy, np.asarray(state.x))
+    ref, _ = sph_jax.simulate(roomy, state, params, 40)
+    np.testing.assert_allclose(np.asarray(res.state.x), np.asarray(ref.x), rtol=0, atol=1e-12)
+    assert float(jnp.max(res.state.h)) > float(params.h)  # h did grow
+
+
+def test_leapfrog_starts_with_the_half_step_and_matches_kdk_positions_at_step_one():
+    s_k, st, p = _perturbed_cavity()
+    s_l, _, _ = _perturbed_cavity(integrator="leapfrog")
+    a, _ = sph_jax.simulate(s_k, st, p, 1)
+    b, _ = sph_jax.simulate(s_l, st, p, 1)
+    # thesis 5.13: x(dt) = x0 + dt (v0 + dt/2 a0), identical first drift
+    np.testing.assert_allclose(np.asarray(a.x), np.asarray(b.x), rtol=0, atol=1e-14)
+    a, _ = sph_jax.simulate(s_k, st, p, 3)
+    b, _ = sph_jax.simulate(s_l, st, p, 3)
+    assert float(jnp.max(jnp.abs(a.x - b.x))) > 0  # then the predicted v(t) differs
+
+
+def test_thesis_preset_geometry_and_step():
+    scene, state, params = cavity.setup(re=1.0, scheme="thesis")
+    assert scene.n_fluid == 1600 and scene.n_wall + scene.n_moving == 320
+    assert scene.n_moving == 81 and scene.kernel == "gaussian"
+    assert float(params.dt) == pytest.approx(5e-5)
+    assert float(params.h) == pytest.approx(1e-3 / 40)
+    assert float(params.lid_velocity) == pytest.approx(1e-3)  # U = Re nu / L
+    assert (scene.density, scene.viscosity, scene.integrator, scene.wall_model, scene.eos) == (
+        "normalised", "strain_rate", "leapfrog", "virtual", "artificial")
+    wall = np.asarray(state.x[scene.n_fluid:])
+    on_line = np.isclose(wall, 0.0) | np.isclose(wall, 1e-3)
+    assert np.all(on_line.any(axis=1))  # one layer, on the wall lines
+    hi, _ = cavity.setup(re=100.0, scheme="thesis")[2], None
+    assert float(hi.dt) < 5e-5  # the CFL limit is below the thesis's dt at Re = 100
+
+
+def test_thesis_preset_runs_stably_short():
+    scene, state, params = cavity.setup(re=1.0, nx=20, scheme="thesis")
+    out, _ = sph_jax.simulate(scene, state, params, 2000)
+    assert int(out.status) == 0, sph_jax.describe_status(int(out.status))
+    nf = scene.n_fluid
+    assert float(jnp.max(jnp.abs(out.v[:nf]))) > 0.05 * float(params.lid_velocity)
+
+
+def test_cli_thesis_scheme(tmp_path):
+    from sph_jax.cli import main
+
+    rc = main(["cavity", "--scheme", "thesis", "--re", "1", "--nx", "12", "--out",
+               str(tmp_path), "--t-end", "0.05", "--no-progress"])
+    assert rc == 0 and (tmp_path / "summary.json").exists()
+
+
+def test_poiseuille_with_the_thesis_ingredients():
+    """Strain-rate viscosity, one layer of virtual walls, normalised density,
+    p = c0^2 rho, leap-frog: the centreline speed is right, but the background
+    pressure of that EOS over the truncated wall support holds the fluid ~1.3 dx
+    off each wall, so the near-wall profile slips (documented, not a target)."""
+    from sph_jax.cases import poiseuille
+
+    scene, state, params = poiseuille.setup(
+        nu=1.0, u_max=1.0, nx=20, walls="virtual", kernel="gaussian", density="normalised",
+        pressure_form="monaghan", viscosity="strain_rate", eos="artificial",
+        integrator="leapfrog")
+    out, _ = sph_jax.simulate(scene, state, params, int(round(1.0 / float(params.dt))))
+    assert int(out.status) == 0
+    nf = scene.n_fluid
+    y, u = np.asarray(out.x[:nf, 1]), np.asarray(out.v[:nf, 0])
+    ua = poiseuille.analytic_velocity(y, float(out.t), nu=1.0, force=8.0)
+    centre = np.abs(y - 0.5) < 0.05
+    assert abs(u[centre].mean() - ua[centre].mean()) / ua.max() < 0.02
+    gap = min(y.min(), 1.0 - y.max()) * 20  # in dx; the lattice starts at 0.5 dx
+    assert 1.0 < gap < 1.6, gap
