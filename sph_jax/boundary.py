@@ -19,7 +19,8 @@ import jax.numpy as jnp
 
 from .terms import Pairs
 
-__all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity"]
+__all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity",
+           "extrapolate_wall_tensor"]
 
 
 def _shepard(pairs: Pairs, fluid_mask):
@@ -64,3 +65,21 @@ def no_slip_velocity(w_sum, wv_sum, v_wall):
     has = w_sum > 0
     mean = wv_sum / jnp.where(has, w_sum, 1.0)[:, None]
     return jnp.where(has[:, None], 2.0 * v_wall - mean, v_wall)
+
+
+def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f):
+    """First-order extrapolation of a fluid tensor field to wall particles:
+
+    t_w = sum_f W_wf [t_f + grad t_f . (x_w - x_f)] / sum_f W_wf,
+
+    used for the strain rate of dummy walls under the strain-rate viscosity. (The
+    mirrored no-slip velocity of eq. 23 is odd across the wall, so the strain rate
+    computed from it is even: the stress would have zero slope at the wall and the
+    wall shear would be lost; a Shepard mean has the same defect.)
+    Args: t_f ``(Tw, K, d, d)`` neighbour tensors; grad_t_f ``(Tw, K, d, d, d)``
+    (last axis the derivative). Returns ``(Tw, d, d)``, zero where no fluid is near.
+    """
+    w, total, has = _shepard(pairs, fluid_mask)
+    taylor = t_f + jnp.einsum("tkabc,tkc->tkab", grad_t_f, pairs.xij)
+    num = jnp.sum(w[..., None, None] * taylor, axis=1)
+    return jnp.where(has[:, None, None], num / jnp.where(has, total, 1.0)[:, None, None], 0.0)

@@ -46,7 +46,9 @@ def run_cavity(*, re=100.0, nx=None, out="cavity_out", t_end=None, t_min=None, s
     os.makedirs(out, exist_ok=True)  # only once the input is known to be valid
     dt = float(params.dt)
     t_unit = length / lid
-    chunk = max(10, int(round(t_unit / dt / 10)) * 10)  # ~ one time unit L/U per chunk
+    # one L/U per chunk, or t_end / 20 for short (low-Re) runs: the steady test
+    # needs 6 chunks of history
+    chunk = max(10, int(round(min(t_unit, t_end * t_unit / 20) / dt / 10)) * 10)
     save_every = chunk // 10
     print(f"cavity Re = {re:g}, nx = {nx}, scheme {scheme}: {scene.n_fluid} fluid + "
           f"{scene.n_wall + scene.n_moving} wall particles, dt = {dt:.4g}, "
@@ -71,6 +73,7 @@ def run_cavity(*, re=100.0, nx=None, out="cavity_out", t_end=None, t_min=None, s
         "steps_per_s": res.steps_per_s,
         "steady": res.steady, "failed": res.failed, "message": res.message,
         "averaged_frames": len(frames), "average_time": average_time,
+        "final_energy_rate": _final_rate(res, t_unit),
         "vortex_centre": list(a["vortex_centre"]), "psi_min": a["psi_min"],
         "errors": a["errors"], "dtype": str(np.asarray(res.state.x).dtype),
     }
@@ -159,6 +162,14 @@ def run_cavity_sweep(*, res=(0.1, 1.0, 10.0, 100.0), nx=40, out="sweep_out", t_e
     print(f"batch: compile {r.compile_s:.1f} s, run {r.run_s:.1f} s, wall {wall:.1f} s, "
           f"{r.n_devices} device(s)")
     return combined
+
+
+def _final_rate(res, t_unit):
+    """|dE/dt| / E per L/U between the last two 3-chunk windows (the steady test)."""
+    from .runner import _energy_rate
+
+    rate = _energy_rate(res.times, res.kinetic_energy, 3)
+    return None if rate is None else rate * t_unit
 
 
 def _print_table(s):

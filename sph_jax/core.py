@@ -96,7 +96,11 @@ class Scene:
         "symmetric" ((p_i + p_j) / (rho_i rho_j); thesis 4.17 / 4.21).
       viscosity: "morris" (Morris 1997 eq. 8), "strain_rate" (viscous stress
         from the SPH strain-rate tensor; thesis 4.21-4.27) or "none". ``True`` /
-        ``False`` are accepted for "morris" / "none".
+        ``False`` are accepted for "morris" / "none". NOTE: the strain-rate
+        operator (two first derivatives) does not damp particle-scale noise; in
+        shear it needs a background pressure (``eos="artificial"`` or
+        ``Params.p_offset`` > 0, as in the thesis), else an x-dependent mode grows
+        at ~30 nu / L^2 in the Poiseuille test (tests/test_physics.py).
       artificial_viscosity: Monaghan 1992 eq. 4.1-4.2 Pi_ij with traced
         ``Params.alpha``, ``Params.beta`` (thesis 5.12).
       energy: integrate the specific internal energy (thesis 4.7 / 5.12); a

@@ -9,11 +9,16 @@ summed density and strain rate for the thesis's virtual particles).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 
 from . import eos
 from . import neighbours as nbl
-from .boundary import extrapolate_wall_pressure, extrapolate_wall_velocity
+from .boundary import (
+    extrapolate_wall_pressure,
+    extrapolate_wall_tensor,
+    extrapolate_wall_velocity,
+)
 from .core import Kind, Params, Scene, State
 from .corrections import (
     correct_gradients,
@@ -27,6 +32,7 @@ from .stress import (
     artificial_viscosity_monaghan_pair,
     energy_rate,
     strain_rate,
+    tensor_gradient,
     viscous_heating,
     viscous_strain_rate_pair,
 )
@@ -74,6 +80,24 @@ def _rows(scene: Scene, kern, state: State, params: Params, nl, lo: int, hi: int
     geom = pair_geometry if gradients else wall_pair_geometry
     pairs = geom(kern, scene.dim, h, idx, xij, n)
     return pairs, h, kern.w(jnp.zeros((), x.dtype), h_self, scene.dim)
+
+
+def _wall_strain_rate(pf, pw, eps_f, vol, nf):
+    """Strain rate of dummy walls: first-order extrapolation of the fluid's
+    (``boundary.extrapolate_wall_tensor``), with the fluid's strain-rate gradient
+    from fluid neighbours only, gradient-corrected for the one-sided support."""
+    dim = eps_f.shape[-1]
+    fluid = pf.mask & (pf.j < nf)
+    pff = eqx.tree_at(lambda q: (q.mask, q.grad_w), pf,
+                      (fluid, jnp.where(fluid[..., None], pf.grad_w, 0.0)))
+    vol_j = jnp.where(fluid, _gather(vol, pf.j), 0.0)
+    pff = correct_gradients(pff, gradient_correction_matrix(pff, vol_j))
+    jf = jnp.where(fluid, pf.j, nf)
+    grad = tensor_gradient(pff, vol_j, eps_f, _gather(eps_f, jf))
+    wf = pw.j < nf
+    jw = jnp.where(wf, pw.j, nf)
+    return extrapolate_wall_tensor(pw, wf, _gather(eps_f, jw), _gather(grad, jw)).reshape(
+        -1, dim, dim)
 
 
 def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
@@ -164,15 +188,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     if need_eps:
         eps_f = strain_rate(pf, _gather(vol, pf.j), v_f, _gather(v_eff, pf.j))
         if pw is not None and scene.wall_model == "adami":
-            # Dummy layers see only part of the fluid and mirrored velocities whose
-            # strain rate has the wrong slope across the wall: give them the Shepard
-            # mean of the fluid's strain rate instead (zero normal gradient of the
-            # stress, first order at the wall), as Adami 2012 extrapolates pressure.
-            wf = jnp.where(pw.j < nf, pw.w, 0.0)
-            e_j = _gather(eps_f.reshape(nf, dim * dim), jnp.where(pw.j < nf, pw.j, nf))
-            tot = jnp.sum(wf, axis=1)
-            eps_w = (jnp.sum(wf[..., None] * e_j, axis=1)
-                     / jnp.where(tot > 0, tot, 1.0)[:, None]).reshape(nw, dim, dim)
+            eps_w = _wall_strain_rate(pf, pw, eps_f, vol, nf)
         elif pw is not None:  # virtual walls: own sum over fluid and wall neighbours
             eps_w = strain_rate(pw, _gather(vol, pw.j), v_w, _gather(v_eff, pw.j))
         else:

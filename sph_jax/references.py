@@ -14,7 +14,8 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["ghia", "botella_peyret", "vortex_centres", "reference_profiles", "GHIA_RES"]
+__all__ = ["ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres", "reference_profiles",
+           "GHIA_RES"]
 
 GHIA_RES = (100, 1000, 3200, 5000, 7500, 10000)
 _MISPRINTS = {(3200, 0.4531), (10000, 0.5)}
@@ -66,6 +67,14 @@ def vortex_centres() -> list[dict]:
                     "xc": float(r["xc"]) if r["xc"] else np.nan,
                     "yc": float(r["yc"]) if r["yc"] else np.nan, "source": r["source"]})
     return out
+
+
+def seed_vortex_centres(re: float | None = None) -> list[dict]:
+    """Rows of the thesis's Tables 1-9 (``seed_vortex_centres.csv``): table, re,
+    source, xc, yc; the thesis's own row has source "thesis (seed, SPH 40x40)"."""
+    rows = [{"table": int(r["seed_table"]), "re": float(r["re"]), "source": r["source"],
+             "xc": float(r["xc"]), "yc": float(r["yc"])} for r in _rows("seed_vortex_centres.csv")]
+    return rows if re is None else [r for r in rows if r["re"] == float(re)]
 
 
 def reference_profiles(re: float) -> dict:

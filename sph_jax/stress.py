@@ -20,6 +20,7 @@ from .terms import Pairs
 
 __all__ = [
     "strain_rate",
+    "tensor_gradient",
     "viscous_strain_rate_pair",
     "artificial_viscosity_monaghan_pair",
     "energy_rate",
@@ -45,6 +46,14 @@ def strain_rate(pairs: Pairs, vol_j, v_i, v_j):
     div = jnp.trace(grad, axis1=1, axis2=2)
     eye = jnp.eye(v_i.shape[-1], dtype=grad.dtype)
     return grad + jnp.swapaxes(grad, 1, 2) - (2.0 / 3.0) * div[:, None, None] * eye
+
+
+def tensor_gradient(pairs: Pairs, vol_j, t_i, t_j):
+    """sum_j V_j (t_j - t_i) (x) grad_i W_ij: the gradient of a tensor field (thesis 3.70's
+    numerator; pass pairs with corrected gradients for first-order consistency).
+    Args: t_i ``(T, d, d)``, t_j ``(T, K, d, d)``. Returns ``(T, d, d, d)``, last axis d/dx."""
+    dt = jnp.where(pairs.mask[..., None, None], t_j - t_i[:, None], 0.0)
+    return jnp.einsum("tk,tkab,tkc->tabc", vol_j, dt, pairs.grad_w)
 
 
 def viscous_strain_rate_pair(pairs: Pairs, nu, m_j, rho_i, rho_j, eps_i, eps_j, *,

@@ -36,6 +36,33 @@ def test_poiseuille_other_scheme_options(kw):
     assert max(errs) < 0.02, errs
 
 
+@pytest.mark.parametrize("kw", [
+    dict(viscosity="strain_rate", eos="artificial"),
+    dict(viscosity="strain_rate", eos="artificial", pressure_form="symmetric"),
+    dict(viscosity="strain_rate", eos="artificial", integrator="leapfrog"),
+], ids=str)
+def test_poiseuille_strain_rate_viscosity(kw):
+    # thesis 4.21-4.27 with dummy walls (their strain rate extrapolated to first
+    # order); the background pressure of p = c0^2 rho regularises the particles
+    errs = _poiseuille_errors(20, [0.1, 1.0], **kw)
+    assert max(errs) < 0.03, errs
+
+
+def test_strain_rate_viscosity_without_background_pressure_is_unstable_in_shear():
+    # documents the known limit: the two-pass strain-rate operator does not damp
+    # particle-scale noise; with p = c0^2 (rho - rho0) the Poiseuille flow grows an
+    # x-dependent v_y mode at ~30 nu / L^2 from round-off and particles leave through
+    # a wall (t ~ 0.6 in float32, ~1.5 in float64); the background pressure of
+    # p = c0^2 rho keeps the same run stable
+    for eos, breaks in (("tait", True), ("artificial", False)):
+        scene, state, params = poiseuille.setup(nu=1.0, u_max=1.0, nx=20, viscosity="strain_rate",
+                                                eos=eos)
+        s, _ = sph_jax.simulate(scene, state, params, int(round(1.8 / float(params.dt))))
+        assert bool(int(s.status) & int(sph_jax.Status.ESCAPED)) == breaks, eos
+        if breaks:
+            assert 0.8 < int(s.fail_step) * float(params.dt) < 1.8
+
+
 @pytest.mark.slow
 def test_poiseuille_converges():
     errs = _poiseuille_errors(40, [0.05, 0.1, 1.0])

@@ -304,3 +304,27 @@ def test_poiseuille_with_the_thesis_ingredients():
     assert abs(u[centre].mean() - ua[centre].mean()) / ua.max() < 0.02
     gap = min(y.min(), 1.0 - y.max()) * 20  # in dx; the lattice starts at 0.5 dx
     assert 1.0 < gap < 1.6, gap
+
+
+@pytest.mark.slow
+def test_thesis_preset_re1_steady_stokes_like(tmp_path):
+    from sph_jax.cli import run_cavity
+
+    s = run_cavity(re=1.0, scheme="thesis", out=str(tmp_path), progress=False)
+    assert s["steady"] and not s["failed"]
+    xc, yc = s["vortex_centre"]
+    # thesis Table 4: (0.4930, 0.7680); Stokes (0.5, 0.7624), shifted down by the
+    # ~1.3 dx gap the method holds under the lid
+    assert abs(xc - 0.5) < 0.02 and abs(yc - 0.75) < 0.03, (xc, yc)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("c0_factor, centre, tol", [(3.0, (0.5442, 0.745), 0.01),
+                                                    (10.0, (0.414, 0.871), 0.02)])
+def test_thesis_preset_re100_steady_and_its_sound_speed(tmp_path, c0_factor, centre, tol):
+    from sph_jax.cli import run_cavity
+
+    s = run_cavity(re=100.0, scheme="thesis", out=str(tmp_path), progress=False,
+                   c0_factor=c0_factor)
+    assert s["steady"] and not s["failed"]
+    assert np.hypot(*np.subtract(s["vortex_centre"], centre)) < tol, s["vortex_centre"]

@@ -186,6 +186,11 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
         walls with an acceleration ~0.8 c0^2 / dx (the background pressure
         c0^2 rho0 of this equation of state), and at c0 = 80 U (Re = 1, nx = 40)
         that opened a gap under the lid and the vortex centre went to (0.26, 0.86).
+        The same force holds the fluid ~1.3 dx off every wall at any c0; its
+        weight against the viscous coupling to the lid grows as (c0/U)^2 Re / nx,
+        so at Re = 100 the vortex centre depends on c0: (0.41, 0.87) at c0/U = 10,
+        (0.50, 0.74) at 4, (0.54, 0.74) at 3 (the thesis's Table 9: 0.544,
+        0.745), (0.58, 0.74) at 2 (nx = 40). The thesis does not give its c0.
       dt_max: the thesis's time step 5e-5 s, used where it is stable; at higher
         Re the CFL rule (``stable_dt`` at ``cfl``) is smaller and is used.
       xsph, xsph_eps: XSPH on/off (Liu & Liu's code has it on with 0.3; the
