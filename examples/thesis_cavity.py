@@ -1,6 +1,6 @@
 """The seed thesis's scheme on the cavity at Re = 1 and 100, beside its Tables 4 and 9.
 
-    python examples/thesis_cavity.py [--re 1 100] [--nx 40] [--c0-factor 10] [--out thesis_out]
+    python examples/thesis_cavity.py [--re 1 100] [--nx 40] [--c0-factor C] [--out thesis_out]
 
 Runs ``cavity.setup(re, scheme="thesis")`` to steady state (``sph-jax cavity --scheme thesis``
 per Re) and prints the vortex centre next to every row of the thesis's table for that Re, with
@@ -18,8 +18,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--re", type=float, nargs="+", default=[1.0, 100.0])
     ap.add_argument("--nx", type=int, default=40)
-    ap.add_argument("--c0-factor", type=float, default=10.0,
-                    help="c0 / U (default 10; 3 reproduces the thesis's Table 9 at Re = 100)")
+    ap.add_argument("--c0-factor", type=float, default=None,
+                    help="c0 / U (default: cavity.thesis_sound_speed_factor)")
     ap.add_argument("--out", default="thesis_out")
     a = ap.parse_args()
     for re in a.re:

@@ -57,7 +57,10 @@ def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
       viscous dt <= 0.125 h^2 / nu (Morris et al. 1997 eq. 11),
       body force dt <= 0.25 sqrt(h / |g|) (Monaghan 1992);
       with artificial viscosity the acoustic limit uses c0 (1 + 1.2 (alpha + beta))
-      (Monaghan 1992 sec. 10).
+      (Monaghan 1992 sec. 10);
+      wall repulsion dt <= 0.2 r0 / sqrt(D): its stiffness at r0 is 8 D / r0^2 and
+      grows to ~35 D / r0^2 at r = 0.9 r0, so omega dt stays near 1 (a D = c0^2
+      repulsion inside the acoustic limit alone sent fluid through a wall).
     rule "thesis": dt = min_i h_i / c (thesis 5.16), which ignores the flow speed
       and viscosity and sits 4x above the acoustic limit above: use with ``cfl``.
     """
@@ -72,6 +75,9 @@ def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
     limits = [0.25 * h / (c + u_max)]
     if scene.viscosity != "none" and float(params.nu) > 0:
         limits.append(0.125 * h**2 / float(params.nu))
+    d, r0 = float(params.repulsion_strength), float(params.repulsion_radius)
+    if scene.wall_repulsion and d > 0 and r0 > 0:
+        limits.append(0.2 * r0 / np.sqrt(d))
     g = float(np.linalg.norm(np.asarray(params.body_force)))
     if scene.body_force and g > 0:
         limits.append(0.25 * np.sqrt(h / g))

@@ -35,6 +35,30 @@ def test_scene_validation():
         Scene(dim=2, n_fluid=1, neighbour_capacity=0)
 
 
+@pytest.mark.parametrize("name, value", [
+    ("viscosity", "sticky"), ("eos", "ideal_gas"), ("integrator", "rk4"),
+    ("smoothing_length", "adaptive"), ("wall_model", "mirror"), ("pressure_form", "weird"),
+])
+def test_scene_rejects_unknown_toolbox_options(name, value):
+    with pytest.raises(ValueError, match=name):
+        Scene(dim=2, n_fluid=1, **{name: value})
+
+
+def test_artificial_eos_has_no_gamma():
+    with pytest.raises(ValueError, match="gamma"):
+        Scene(dim=2, n_fluid=1, eos="artificial", gamma=7.0)
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(re=-1.0), "re"), (dict(nx=3), "nx"), (dict(c0_factor=0.0), "c0_factor"),
+    (dict(dt_max=-1.0), "dt_max"), (dict(viscosity="sticky"), "viscosity"),
+    (dict(colour="red"), "colour"),
+])
+def test_thesis_setup_rejects(kw, name):
+    with pytest.raises(ValueError, match=name):
+        cavity.setup(scheme="thesis", **kw)
+
+
 def test_state_shape_mismatch():
     with pytest.raises(ValueError, match="rho"):
         sph_jax.State.create(x=np.zeros((4, 2)), v=np.zeros((4, 2)), rho=np.ones(3),

@@ -319,12 +319,37 @@ def test_thesis_preset_re1_steady_stokes_like(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("c0_factor, centre, tol", [(3.0, (0.5442, 0.745), 0.01),
-                                                    (10.0, (0.414, 0.871), 0.02)])
-def test_thesis_preset_re100_steady_and_its_sound_speed(tmp_path, c0_factor, centre, tol):
+def test_thesis_preset_re100_steady_near_the_thesis_table_9(tmp_path):
     from sph_jax.cli import run_cavity
 
-    s = run_cavity(re=100.0, scheme="thesis", out=str(tmp_path), progress=False,
-                   c0_factor=c0_factor)
+    s = run_cavity(re=100.0, scheme="thesis", out=str(tmp_path), progress=False)
     assert s["steady"] and not s["failed"]
-    assert np.hypot(*np.subtract(s["vortex_centre"], centre)) < tol, s["vortex_centre"]
+    # c0 = 3.2 U (thesis_sound_speed_factor); Table 9: (0.5442, 0.745)
+    assert np.hypot(*np.subtract(s["vortex_centre"], (0.5442, 0.745))) < 0.02, s
+
+
+def test_thesis_sound_speed_rule():
+    assert cavity.thesis_sound_speed_factor(1.0, 40) == 10.0
+    assert cavity.thesis_sound_speed_factor(100.0, 40) == pytest.approx(10 ** 0.5)
+    _, _, p = cavity.setup(re=100.0, scheme="thesis")
+    assert float(p.c0) == pytest.approx(10 ** 0.5 * 0.1)
+
+
+def test_virtual_wall_model_and_repulsion_change_the_thesis_result():
+    scene, state, params = cavity.setup(re=1.0, nx=12, scheme="thesis")
+    ref = _run(scene, state, params, 200)
+    nf = scene.n_fluid
+    for kw in (dict(wall_repulsion=False), dict(wall_model="none", wall_repulsion=False)):
+        s2, st2, p2 = cavity.setup(re=1.0, nx=12, scheme="thesis", **kw)
+        out, _ = sph_jax.simulate(s2, st2, p2, 200)
+        assert float(jnp.max(jnp.abs(out.v[:nf] - ref.v[:nf]))) > 1e-9, kw
+
+
+def test_time_step_rules():
+    scene, state, params = cavity.setup(re=1.0, scheme="thesis")
+    h, c0 = float(params.h), float(params.c0)
+    assert sph_jax.step.stable_dt(scene, params, 0.0, rule="thesis") == pytest.approx(h / c0)
+    cfl = sph_jax.step.stable_dt(scene, params, float(params.lid_velocity))
+    assert cfl < h / c0  # 5.16 ignores the 0.25 safety factor, the flow and viscosity
+    with pytest.raises(ValueError, match="rule"):
+        sph_jax.step.stable_dt(scene, params, 0.0, rule="fast")

@@ -14,10 +14,10 @@ drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
 2003 sec. 4.5): L = 1e-3 m, water, 40 x 40 fluid particles and one layer of
 8 nx = 320 virtual particles at dx/2 on the walls, Gaussian kernel with h = dx,
 normalised summation density, p/rho^2 momentum form with the strain-rate
-viscous stress, artificial equation of state p = c0^2 rho, Lennard-Jones wall
-repulsion, leap-frog with dt = 5e-5 s (or the stable dt where that is
-smaller). Any ``Scene`` field can be overridden with ``scene_options`` to mix
-the two methods.
+viscous stress, artificial equation of state p = c0^2 rho (c0 from
+``thesis_sound_speed_factor``), Lennard-Jones wall repulsion, leap-frog with
+dt = 5e-5 s (or the stable dt where that is smaller). Any ``Scene`` field
+can be overridden with ``scene_options`` to mix the two methods.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from ..core import Kind, Params, Scene, State
 from ..step import stable_dt
 from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
-__all__ = ["setup", "setup_thesis", "sound_speed_factor", "run_times", "GHIA_VORTEX_RE100",
-           "SCHEMES"]
+__all__ = ["setup", "setup_thesis", "sound_speed_factor", "thesis_sound_speed_factor",
+           "run_times", "GHIA_VORTEX_RE100", "SCHEMES"]
 
 SCHEMES = ("modern", "thesis")
 
@@ -53,6 +53,24 @@ def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: flo
     """
     nu, h = 1.0 / re, h_factor / nx
     return float(max(c0_min, (nu / (h * delta)) ** 0.5, 2.0 * nu / h))
+
+
+def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,
+                              artefact_limit: float = 25.0) -> float:
+    """c0 / U of the thesis scheme: min(1 / mach_limit, sqrt(artefact_limit nx / Re)).
+
+    With one layer of virtual particles and p = c0^2 rho, the truncated kernel
+    sums push fluid off the walls with ~0.8 c0^2 / dx (the background pressure),
+    against a viscous coupling to the lid of ~nu U / dx^2: their ratio is
+    (c0/U)^2 Re / nx. Mach 0.1 (c0 = 10 U, Liu & Liu's 0.01 m/s at Re = 1) keeps
+    it at 2.5 for Re = 1, nx = 40; at Re = 100 it would be 250, the lid barely
+    drives the fluid and the vortex centre went to (0.41, 0.87) (float32) or
+    (0.31, 0.85) (float64). Holding the ratio at 25 gives c0 = 3.2 U there
+    (Mach 0.32); the scan at Re = 100, nx = 40 gave (x_c, y_c) = (0.58, 0.74),
+    (0.54, 0.74), (0.50, 0.74), (0.41, 0.87) for c0/U = 2, 3, 4, 10, and the
+    thesis's Table 9 is (0.544, 0.745). The limit of 25 is calibrated on that scan.
+    """
+    return float(min(1.0 / mach_limit, (artefact_limit * nx / re) ** 0.5))
 
 
 def run_times(re: float, *, t_end: float = 40.0, t_min: float = 10.0):
@@ -168,7 +186,7 @@ def virtual_wall_points(nx: int, length: float):
 
 
 def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
-                 h_factor: float = 1.0, c0_factor: float = 10.0, cfl: float = 0.9,
+                 h_factor: float = 1.0, c0_factor: float | None = None, cfl: float = 0.9,
                  dt_max: float = 5e-5, length: float = 1e-3, rho0: float = 1000.0,
                  nu: float = 1e-6, xsph: bool = False, xsph_eps: float = 0.3,
                  repulsion_factor: float = 1.0, skin_factor: float = 0.3, **scene_options):
@@ -179,18 +197,11 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
       nx: fluid particles per side (thesis: 40); 8 nx virtual wall particles.
       kernel, h_factor: thesis: Gaussian, h = dx.
       c0_factor: c0 / U of the artificial equation of state p = c0^2 rho. The
-        thesis does not state it; 10 is Liu & Liu's c = 0.01 m/s at U = 1e-3 m/s
-        (Mach 0.1). ``None`` applies the modern scheme's rule
-        (``sound_speed_factor``), which is wrong for this method: with one layer
-        of virtual particles the truncated kernel sums push the fluid off the
-        walls with an acceleration ~0.8 c0^2 / dx (the background pressure
-        c0^2 rho0 of this equation of state), and at c0 = 80 U (Re = 1, nx = 40)
-        that opened a gap under the lid and the vortex centre went to (0.26, 0.86).
-        The same force holds the fluid ~1.3 dx off every wall at any c0; its
-        weight against the viscous coupling to the lid grows as (c0/U)^2 Re / nx,
-        so at Re = 100 the vortex centre depends on c0: (0.41, 0.87) at c0/U = 10,
-        (0.50, 0.74) at 4, (0.54, 0.74) at 3 (the thesis's Table 9: 0.544,
-        0.745), (0.58, 0.74) at 2 (nx = 40). The thesis does not give its c0.
+        thesis does not state it; ``None`` applies ``thesis_sound_speed_factor``
+        (10 up to Re = 16 at nx = 40, Liu & Liu's c = 0.01 m/s at Re = 1; 3.2 at
+        Re = 100). The modern rule (``sound_speed_factor``) is wrong for this
+        method: at Re = 1 it gives c0 = 80 U, and the wall push ~0.8 c0^2 / dx
+        opened a gap under the lid (vortex centre (0.26, 0.86)).
       dt_max: the thesis's time step 5e-5 s, used where it is stable; at higher
         Re the CFL rule (``stable_dt`` at ``cfl``) is smaller and is used.
       xsph, xsph_eps: XSPH on/off (Liu & Liu's code has it on with 0.3; the
@@ -212,7 +223,7 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
     h = h_factor * dx
     lid_velocity = re * nu / length
     if c0_factor is None:
-        c0_factor = sound_speed_factor(re, nx, h_factor=h_factor)
+        c0_factor = thesis_sound_speed_factor(re, nx)
     positive("c0_factor", c0_factor)
     c0 = c0_factor * lid_velocity
     fluid = grid_points((nx, nx), dx, (0.0, 0.0))
