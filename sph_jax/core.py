@@ -90,7 +90,12 @@ class Scene:
       cell_capacity: particles stored per grid cell.
       density: "summation" (Adami 2013 eq. 7; thesis 4.8), "continuity"
         (Monaghan 1992 eq. 3.1; thesis 5.12) or "normalised" (Randles & Libersky
-        1996; thesis 4.14, CSPM 3.68 applied to the density).
+        1996; thesis 4.14, CSPM 3.68 applied to the density). NOTE: as in Liu &
+        Liu's code the denominator uses the previous step's densities, so it is a
+        Shepard filter of the density field and does not respond to compression;
+        with it the pressure force comes from the background term of
+        ``eos="artificial"`` (p = c0^2 rho), whose p/rho^2 sum is a gradient of
+        the number density.
       pressure_form: "adami" (Adami 2013 eq. 8 inter-particle pressure),
         "monaghan" (p/rho^2 form, Monaghan 1992 eq. 3.3; thesis 4.20) or
         "symmetric" ((p_i + p_j) / (rho_i rho_j); thesis 4.17 / 4.21).
