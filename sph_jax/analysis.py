@@ -21,6 +21,7 @@ from .boundary import no_slip_velocity
 from .core import Params, Scene, State
 from .kernels import get_kernel
 from .neighbours import displacement
+from .rates import SHEPARD_FLOOR
 from .step import wall_velocity
 
 __all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfunction",
@@ -42,7 +43,9 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
     xw, xf = state.x[nf:], state.x[:nf]
     w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)  # all pairs
     vw = wall_velocity(scene, state.kind[nf:], params)
-    return jnp.concatenate([state.v[:nf], no_slip_velocity(w.sum(1), w @ state.v[:nf], vw)])
+    floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
+    return jnp.concatenate([state.v[:nf], no_slip_velocity(w.sum(1), w @ state.v[:nf], vw,
+                                                           floor=floor)])
 
 
 def _dist(scene, a, b):

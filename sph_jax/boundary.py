@@ -11,6 +11,13 @@ wall particle ``w`` gets, from its fluid neighbours ``f`` only:
 
 A moving lid is a wall whose prescribed velocity is ``Params.lid_velocity`` along
 ``Scene.lid_direction``; the lid's acceleration a_w is zero (steady belt).
+
+NOTE: every Shepard mean here takes a ``floor`` weight for the wall's own
+reference value (p(rho0), the prescribed velocity, zero stress):
+(sum_f W f + floor f_ref) / (sum_f W + floor). Without it a wall particle that a
+fluid particle's kernel tail just reaches jumps from f_ref to the fluid's value,
+which makes the rollout discontinuous in h and in positions (a Taylor test saw
+jumps of 1e-3 in the summed density). The step uses floor = 1e-6 W(0, h).
 """
 
 from __future__ import annotations
@@ -26,11 +33,20 @@ __all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_ve
 def _shepard(pairs: Pairs, fluid_mask):
     w = jnp.where(fluid_mask, pairs.w, 0.0)
     total = jnp.sum(w, axis=1)
-    has = total > 0
-    return w, total, has
+    return w, total, total > 0
 
 
-def extrapolate_wall_pressure(pairs: Pairs, fluid_mask, p_f, rho_f, g_minus_a):
+def _mean(num, total, ref, floor):
+    """(num + floor ref) / (total + floor), ``ref`` where both vanish."""
+    den = total + floor
+    ok = den > 0
+    ok_b = ok.reshape(ok.shape + (1,) * (num.ndim - ok.ndim))
+    safe = jnp.where(ok, den, 1.0).reshape(ok_b.shape)
+    return jnp.where(ok_b, (num + floor * ref) / safe, ref)
+
+
+def extrapolate_wall_pressure(pairs: Pairs, fluid_mask, p_f, rho_f, g_minus_a, *,
+                              p_ref=0.0, floor=0.0):
     """Adami 2012 eq. (27).
 
     Args:
@@ -38,36 +54,36 @@ def extrapolate_wall_pressure(pairs: Pairs, fluid_mask, p_f, rho_f, g_minus_a):
       fluid_mask: ``(Tw, K)`` True where the neighbour is a fluid particle.
       p_f, rho_f: ``(Tw, K)`` neighbour pressure [Pa] and density.
       g_minus_a: ``(dim,)`` body force minus wall acceleration [m/s^2].
-    Returns ``(Tw,)`` wall pressure (0 for a wall with no fluid neighbour).
+      p_ref, floor: reference pressure and its Shepard weight (module note).
+    Returns ``(Tw,)`` wall pressure (``p_ref`` for a wall with no fluid neighbour).
     """
-    w, total, has = _shepard(pairs, fluid_mask)
+    w, total, _ = _shepard(pairs, fluid_mask)
     hydro = jnp.sum((rho_f * w)[..., None] * pairs.xij, axis=1) @ g_minus_a
     num = jnp.sum(p_f * w, axis=1) + hydro
-    return jnp.where(has, num / jnp.where(has, total, 1.0), 0.0)
+    return _mean(num, total, jnp.broadcast_to(p_ref, num.shape), floor)
 
 
-def extrapolate_wall_velocity(pairs: Pairs, fluid_mask, v_f, v_wall):
+def extrapolate_wall_velocity(pairs: Pairs, fluid_mask, v_f, v_wall, *, floor=0.0):
     """Adami 2012 eqs. (22)-(23): mirrored no-slip velocity of the wall particles.
 
     Args: v_f ``(Tw, K, dim)`` neighbour velocities; v_wall ``(Tw, dim)`` prescribed.
     Returns ``(Tw, dim)``: 2 v_wall - <v_f>, or v_wall where no fluid is near.
     """
     w, total, _ = _shepard(pairs, fluid_mask)
-    return no_slip_velocity(total, jnp.sum(w[..., None] * v_f, axis=1), v_wall)
+    return no_slip_velocity(total, jnp.sum(w[..., None] * v_f, axis=1), v_wall, floor=floor)
 
 
-def no_slip_velocity(w_sum, wv_sum, v_wall):
+def no_slip_velocity(w_sum, wv_sum, v_wall, *, floor=0.0):
     """2 v_wall - sum_f W v_f / sum_f W (Adami 2012 eq. 23), v_wall where sum_f W = 0.
 
     Args: w_sum ``(Tw,)`` kernel sums over fluid neighbours; wv_sum ``(Tw, dim)``
-    the kernel-weighted fluid velocity sums; v_wall ``(Tw, dim)`` prescribed.
+    the kernel-weighted fluid velocity sums; v_wall ``(Tw, dim)`` prescribed;
+    floor: Shepard weight of v_wall itself (module note).
     """
-    has = w_sum > 0
-    mean = wv_sum / jnp.where(has, w_sum, 1.0)[:, None]
-    return jnp.where(has[:, None], 2.0 * v_wall - mean, v_wall)
+    return 2.0 * v_wall - _mean(wv_sum, w_sum, v_wall, floor)
 
 
-def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f):
+def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f, *, floor=0.0):
     """First-order extrapolation of a fluid tensor field to wall particles:
 
     t_w = sum_f W_wf [t_f + grad t_f . (x_w - x_f)] / sum_f W_wf,
@@ -79,7 +95,7 @@ def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f):
     Args: t_f ``(Tw, K, d, d)`` neighbour tensors; grad_t_f ``(Tw, K, d, d, d)``
     (last axis the derivative). Returns ``(Tw, d, d)``, zero where no fluid is near.
     """
-    w, total, has = _shepard(pairs, fluid_mask)
+    w, total, _ = _shepard(pairs, fluid_mask)
     taylor = t_f + jnp.einsum("tkabc,tkc->tkab", grad_t_f, pairs.xij)
     num = jnp.sum(w[..., None, None] * taylor, axis=1)
-    return jnp.where(has[:, None, None], num / jnp.where(has, total, 1.0)[:, None, None], 0.0)
+    return _mean(num, total, jnp.zeros_like(num), floor)

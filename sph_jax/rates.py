@@ -50,7 +50,9 @@ from .terms import (
     wall_pair_geometry,
 )
 
-__all__ = ["evaluate_rates", "wall_velocity"]
+__all__ = ["evaluate_rates", "wall_velocity", "SHEPARD_FLOOR"]
+
+SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
 
 def wall_velocity(scene: Scene, kind, params: Params):
@@ -82,7 +84,7 @@ def _rows(scene: Scene, kern, state: State, params: Params, nl, lo: int, hi: int
     return pairs, h, kern.w(jnp.zeros((), x.dtype), h_self, scene.dim)
 
 
-def _wall_strain_rate(pf, pw, eps_f, vol, nf):
+def _wall_strain_rate(pf, pw, eps_f, vol, nf, floor):
     """Strain rate of dummy walls: first-order extrapolation of the fluid's
     (``boundary.extrapolate_wall_tensor``), with the fluid's strain-rate gradient
     from fluid neighbours only, gradient-corrected for the one-sided support."""
@@ -96,8 +98,8 @@ def _wall_strain_rate(pf, pw, eps_f, vol, nf):
     grad = tensor_gradient(pff, vol_j, eps_f, _gather(eps_f, jf))
     wf = pw.j < nf
     jw = jnp.where(wf, pw.j, nf)
-    return extrapolate_wall_tensor(pw, wf, _gather(eps_f, jw), _gather(grad, jw)).reshape(
-        -1, dim, dim)
+    return extrapolate_wall_tensor(pw, wf, _gather(eps_f, jw), _gather(grad, jw),
+                                   floor=floor).reshape(-1, dim, dim)
 
 
 def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
@@ -153,18 +155,19 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     pw = None
     if nw and scene.wall_model != "none":
         pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n, need_eps)
+    floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), x.dtype), params.h, dim)
     if pw is not None and scene.wall_model == "adami":
         fluid_mask = pw.j < nf  # extrapolate from the fluid neighbours only
         feats = jnp.concatenate([p_f[:, None], rho_f[:, None], v_f], axis=1)
         g = _gather(feats, jnp.where(fluid_mask, pw.j, nf))
         g_minus_a = params.body_force if scene.body_force else jnp.zeros((dim,), x.dtype)
-        p_w = extrapolate_wall_pressure(pw, fluid_mask, g[..., 0], g[..., 1], g_minus_a)
-        # a wall particle out of the fluid's reach keeps the pressure of rho0 (the
-        # extrapolation returns 0 there, which the artificial EOS maps to rho = 0)
-        reached = jnp.any(fluid_mask & (pw.w > 0), axis=1)
-        p_w = jnp.where(reached, p_w, eos.pressure(scene, params.rho0, params))
+        # walls out of the fluid's reach keep p(rho0) and v_wall, and the floor
+        # weight makes the switch continuous (boundary.py note)
+        p_w = extrapolate_wall_pressure(pw, fluid_mask, g[..., 0], g[..., 1], g_minus_a,
+                                        p_ref=eos.pressure(scene, params.rho0, params),
+                                        floor=floor)
         rho_w = eos.density_from_pressure(scene, p_w, params)
-        v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall)
+        v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
     elif pw is not None:  # virtual particles: own summed density, prescribed velocity
         m_wj = _gather(m, pw.j)
         if scene.density == "summation":
@@ -188,7 +191,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     if need_eps:
         eps_f = strain_rate(pf, _gather(vol, pf.j), v_f, _gather(v_eff, pf.j))
         if pw is not None and scene.wall_model == "adami":
-            eps_w = _wall_strain_rate(pf, pw, eps_f, vol, nf)
+            eps_w = _wall_strain_rate(pf, pw, eps_f, vol, nf, floor)
         elif pw is not None:  # virtual walls: own sum over fluid and wall neighbours
             eps_w = strain_rate(pw, _gather(vol, pw.j), v_w, _gather(v_eff, pw.j))
         else:

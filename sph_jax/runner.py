@@ -80,7 +80,13 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
       save_every: save a frame every this many steps (``n_steps`` must be a
         multiple); ``None`` saves nothing.
       save_fn: ``f(state) -> pytree`` stored per frame (default: the whole state).
-      checkpoint: wrap the step in ``jax.checkpoint`` (recompute in reverse mode).
+      checkpoint: memory of reverse mode. ``False`` / ``None``: store every step's
+        residuals (fastest, memory O(n_steps x step)); ``True`` / ``"step"``:
+        ``jax.checkpoint`` on the step (stores one carry per step, recomputes the
+        step's internals); ``"nested"``: additionally a two-level scan of
+        ~sqrt(n_steps) checkpointed chunks (stores ~2 sqrt(n_steps) carries,
+        about one more forward pass of work). Forward mode (``jax.jvp``) needs
+        none of them. Frames (``save_every``) use the per-step choice only.
       fresh: re-evaluate densities and rates at the start (needed when ``state``
         was made by hand or ``params`` changed); keep True unless continuing.
 
@@ -88,6 +94,8 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
       ``(final_state, frames)``; ``frames`` is ``None`` or the stacked ``save_fn``
       outputs with a leading axis of ``n_steps // save_every``.
     """
+    if checkpoint not in CHECKPOINTS:
+        raise ValueError(f"checkpoint must be one of {CHECKPOINTS}, got checkpoint={checkpoint!r}")
     step = make_step(scene)
     if checkpoint:
         step = jax.checkpoint(step)
@@ -96,9 +104,39 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
     else:
         carry = (state, nbl.build(scene, state.x))
 
+    if checkpoint == "nested" and save_every is None:
+        (final, _), _ = nested_scan_steps(lambda c: step(c, params), carry, n_steps)
+        return final, None
     (final, _), frames = scan_steps(lambda c: step(c, params), carry, n_steps,
                                     save_every, save_fn)
     return final, frames
+
+
+CHECKPOINTS = (False, True, None, "step", "nested")
+
+
+def nested_scan_steps(step, carry, n_steps: int):
+    """``carry = step(carry)`` ``n_steps`` times as ~sqrt(n) checkpointed chunks.
+
+    Reverse mode stores the carry at each chunk boundary and recomputes one
+    chunk at a time (two-level checkpointing, Griewank & Walther 2000 ch. 12):
+    memory ~ (n / k + k) carries for chunks of k = ceil(sqrt(n)) steps.
+    Returns ``(final_carry, None)``.
+    """
+    k = max(1, int(math.ceil(math.sqrt(n_steps))))
+    n_outer, rest = divmod(n_steps, k)
+
+    def body(c, _):
+        return step(c), None
+
+    @jax.checkpoint
+    def chunk(c):
+        return jax.lax.scan(body, c, None, length=k)[0]
+
+    carry, _ = jax.lax.scan(lambda c, _: (chunk(c), None), carry, None, length=n_outer)
+    if rest:
+        carry, _ = jax.lax.scan(body, carry, None, length=rest)
+    return carry, None
 
 
 def scan_steps(step, carry, n_steps: int, save_every: int | None, save_fn=None):

@@ -1,0 +1,97 @@
+"""Differentiable observables of a cavity state: centreline error, kinetic energy, psi_min.
+
+Every function is a pure ``jnp`` function of ``(scene, state, params)``, smooth in
+the particle positions and velocities and in the traced ``params.h`` (SPH /
+Shepard interpolation, ``analysis.sample_velocity``), so that
+
+    jax.grad(lambda p: centreline_error(scene, simulate(scene, s0, p, n)[0], p, ref))(params)
+
+differentiates a rollout end to end. The interpolation sums over all particles
+(no neighbour list): it is meant for the few hundred sample points of a profile.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from .analysis import sample_velocity
+from .core import Params, Scene, State
+from .runner import kinetic_energy
+
+__all__ = ["centreline_profile", "centreline_error", "ghia_reference", "kinetic_energy",
+           "psi_min"]
+
+
+def centreline_profile(scene: Scene, state: State, params: Params, positions, *,
+                       component: str = "u", length: float = 1.0):
+    """u(y) on x = L/2 (``component="u"``) or v(x) on y = L/2 (``"v"``) at ``positions``.
+
+    Args: positions ``(M,)`` in units of ``length``. Returns ``(M,)`` in the
+    state's velocity units.
+    """
+    if component not in ("u", "v"):
+        raise ValueError(f"component must be 'u' or 'v', got component={component!r}")
+    s = jnp.asarray(positions, state.x.dtype) * length
+    half = jnp.full_like(s, 0.5 * length)
+    pts = jnp.stack([half, s], 1) if component == "u" else jnp.stack([s, half], 1)
+    return sample_velocity(scene, state, params, pts)[:, 0 if component == "u" else 1]
+
+
+def ghia_reference(re: int) -> dict:
+    """Ghia et al. 1982 at ``re`` as ``{"u": (y, u), "v": (x, v)}`` without the
+    misprinted rows (``references.ghia`` marks them NaN)."""
+    from .references import ghia
+
+    out = {}
+    for comp, (pos, val) in ghia(re).items():
+        ok = np.isfinite(val)
+        out[comp] = (pos[ok], val[ok])
+    return out
+
+
+def centreline_error(scene: Scene, state: State, params: Params, reference: dict, *,
+                     length: float = 1.0, lid_velocity=None, components=("u", "v")):
+    """RMS difference between the state's centreline profiles and ``reference``.
+
+    Args:
+      reference: ``{"u": (y, u), "v": (x, v)}`` (positions in units of L, values
+        in units of U) - e.g. ``ghia_reference(100)``, any table, or another
+        run's ``centreline_profile`` values; either component may be missing.
+      lid_velocity: the velocity scale U (default ``params.lid_velocity``, traced).
+    Returns a scalar: sqrt(mean over every reference point of (own / U - ref)^2).
+    """
+    u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
+    sq, count = 0.0, 0
+    for comp in components:
+        if comp not in reference:
+            continue
+        pos, val = reference[comp]
+        own = centreline_profile(scene, state, params, pos, component=comp, length=length)
+        sq = sq + jnp.sum((own / u_scale - jnp.asarray(val, own.dtype)) ** 2)
+        count += len(pos)
+    if count == 0:
+        raise ValueError(f"reference has none of the components {components}")
+    return jnp.sqrt(sq / count)
+
+
+def psi_min(scene: Scene, state: State, params: Params, *, n_grid: int = 33,
+            length: float = 1.0, lid_velocity=None):
+    """Minimum of the streamfunction (the primary vortex's strength), in units of U L.
+
+    psi from the interpolated velocity on an ``n_grid`` node grid, as in
+    ``analysis.streamfunction``: u integrated upward from the bottom wall and -v
+    rightward from the left wall (trapezoidal rule), averaged. ``jnp.min`` is
+    differentiable almost everywhere (the gradient of the minimising node).
+    """
+    u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
+    g = jnp.linspace(0.0, length, n_grid, dtype=state.x.dtype)
+    xx, yy = jnp.meshgrid(g, g, indexing="ij")
+    pts = jnp.stack([xx.ravel(), yy.ravel()], 1)
+    vel = sample_velocity(scene, state, params, pts)
+    u, v = vel[:, 0].reshape(n_grid, n_grid), vel[:, 1].reshape(n_grid, n_grid)
+    d = g[1] - g[0]
+    zy, zx = jnp.zeros((n_grid, 1), u.dtype), jnp.zeros((1, n_grid), u.dtype)
+    psi_y = jnp.concatenate([zy, jnp.cumsum(0.5 * (u[:, 1:] + u[:, :-1]) * d, axis=1)], axis=1)
+    psi_x = -jnp.concatenate([zx, jnp.cumsum(0.5 * (v[1:] + v[:-1]) * d, axis=0)], axis=0)
+    return jnp.min(0.5 * (psi_x + psi_y)) / (u_scale * length)

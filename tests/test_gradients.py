@@ -1,0 +1,84 @@
+"""End-to-end gradients of a cavity observable: Taylor tests, JVP = VJP, checkpointing."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sph_jax
+from sph_jax import neighbours as nbl
+from sph_jax.analysis import analyse_cavity
+from sph_jax.cases import cavity
+from sph_jax.gradients import direction, taylor_test
+from sph_jax.observables import centreline_error, ghia_reference, psi_min
+
+NAMES = ("h", "c0", "nu", "alpha", "beta")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    scene, state, params = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)
+    # room for h to be perturbed: the grid cut-off is static, the kernel uses the traced h
+    scene = nbl.allocate(scene.replace(h_max=1.2 * scene.h_max), np.asarray(state.x))
+    params = eqx.tree_at(lambda p: (p.alpha, p.beta), params,
+                         (jnp.asarray(0.1), jnp.asarray(0.2)))
+    return scene, state, params, ghia_reference(100)
+
+
+def _objective(problem, n_steps, checkpoint="nested"):
+    scene, state, _, ref = problem
+
+    def f(p):
+        s, _ = sph_jax.simulate(scene, state, p, n_steps, checkpoint=checkpoint)
+        return centreline_error(scene, s, p, ref)
+
+    return f
+
+
+@pytest.mark.parametrize("name", NAMES + ("all",))
+def test_taylor_20_steps(problem, name):
+    params = problem[2]
+    t = direction(params, NAMES if name == "all" else (name,), seed=1)
+    r = taylor_test(_objective(problem, 20), params, t)
+    err = np.asarray(r["rel_err"])
+    assert err.min() <= 1e-6, r
+    assert abs(r["jvp"] - r["vjp"]) <= 1e-10 * abs(r["jvp"]), r
+    # central differences: the error falls ~100x per decade of eps before round-off
+    best = int(np.argmin(err))
+    assert best > 0 and np.max(err[:best] / err[1:best + 1]) > 30, r
+
+
+def test_nested_and_step_checkpointing_give_the_plain_gradient(problem):
+    params = problem[2]
+    grads = [jax.grad(_objective(problem, 12, ck))(params) for ck in (False, "step", "nested")]
+    for g in grads[1:]:
+        for a, b in zip(jax.tree_util.tree_leaves(grads[0]), jax.tree_util.tree_leaves(g)):
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-11, atol=1e-14)
+
+
+def test_bad_checkpoint_option():
+    scene, state, params = cavity.setup(re=100.0, nx=6)
+    with pytest.raises(ValueError, match="checkpoint"):
+        sph_jax.simulate(scene, state, params, 2, checkpoint="binomial")
+
+
+def test_observables_agree_with_the_analysis():
+    scene, state, params = cavity.setup(re=100.0, nx=12)
+    s, _ = sph_jax.simulate(scene, state, params, 400)
+    a = analyse_cavity(scene, [s], params, re=100, n_grid=33)
+    ref = ghia_reference(100)
+    e_u = float(centreline_error(scene, s, params, ref, components=("u",)))
+    assert e_u == pytest.approx(a["errors"]["ghia_u_rms"], rel=1e-6)
+    # same grid and paths; the analysis refines the minimum by a quadratic fit
+    assert float(psi_min(scene, s, params)) == pytest.approx(a["psi_min"], rel=0.03)
+    g = jax.grad(lambda p: psi_min(scene, s, p))(params)
+    assert np.isfinite(float(g.h)) and float(g.h) != 0.0
+
+
+@pytest.mark.slow
+def test_taylor_2000_steps(problem):
+    params = problem[2]
+    t = direction(params, NAMES, seed=2)
+    r = taylor_test(_objective(problem, 2000), params, t, eps=(1e-3, 1e-4, 1e-5, 1e-6))
+    assert min(r["rel_err"]) <= 1e-4, r
