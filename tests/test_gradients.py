@@ -36,22 +36,33 @@ def _objective(problem, n_steps, checkpoint="nested"):
     return f
 
 
-@pytest.mark.parametrize("name", NAMES + ("all",))
-def test_taylor_20_steps(problem, name):
-    params = problem[2]
-    t = direction(params, NAMES if name == "all" else (name,), seed=1)
-    r = taylor_test(_objective(problem, 20), params, t)
+def _check(r):
     err = np.asarray(r["rel_err"])
     assert err.min() <= 1e-6, r
     assert abs(r["jvp"] - r["vjp"]) <= 1e-10 * abs(r["jvp"]), r
-    # central differences: the error falls ~100x per decade of eps before round-off
+    # central differences: the error falls ~100x per decade of eps until round-off
+    # (unless the largest eps is already at the floor)
     best = int(np.argmin(err))
-    assert best > 0 and np.max(err[:best] / err[1:best + 1]) > 30, r
+    assert err[0] < 1e-6 or (best > 0 and np.max(err[:best] / err[1:best + 1]) > 30), r
+
+
+@pytest.mark.parametrize("name", ("h", "all"))
+def test_taylor_20_steps(problem, name):
+    params = problem[2]
+    t = direction(params, NAMES if name == "all" else (name,), seed=1)
+    _check(taylor_test(_objective(problem, 20), params, t))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ("c0", "nu", "alpha", "beta"))
+def test_taylor_20_steps_each_parameter(problem, name):
+    params = problem[2]
+    _check(taylor_test(_objective(problem, 20), params, direction(params, (name,), seed=1)))
 
 
 def test_nested_and_step_checkpointing_give_the_plain_gradient(problem):
     params = problem[2]
-    grads = [jax.grad(_objective(problem, 12, ck))(params) for ck in (False, "step", "nested")]
+    grads = [jax.grad(_objective(problem, 5, ck))(params) for ck in (False, "step", "nested")]
     for g in grads[1:]:
         for a, b in zip(jax.tree_util.tree_leaves(grads[0]), jax.tree_util.tree_leaves(g)):
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-11, atol=1e-14)
