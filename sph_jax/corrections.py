@@ -16,7 +16,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from .terms import Pairs
+from .terms import Pairs, shepard_filter
 
 __all__ = [
     "shepard_filter",
@@ -27,20 +27,6 @@ __all__ = [
     "smoothing_length_from_density",
     "smoothing_length_rate",
 ]
-
-
-def shepard_filter(pairs: Pairs, w0, f_i, vol_i, f_j, vol_j):
-    """CSPM kernel-normalised value of a field, thesis eq. (3.68):
-
-    f_i <- (f_i V_i W_ii + sum_j f_j V_j W_ij) / (V_i W_ii + sum_j V_j W_ij).
-
-    Exact for a constant field whatever the particle distribution, and restores
-    the C0 consistency a truncated support loses near a boundary.
-    Args: w0 = W(0, h); f_i, vol_i ``(T,)``; f_j, vol_j ``(T, K)``. Returns ``(T,)``.
-    """
-    wv = jnp.where(pairs.mask, vol_j, 0.0) * pairs.w
-    num = f_i * vol_i * w0 + jnp.sum(f_j * wv, axis=1)
-    return num / (vol_i * w0 + jnp.sum(wv, axis=1))
 
 
 def gradient_correction_matrix(pairs: Pairs, vol_j, *, min_det: float = 0.1):

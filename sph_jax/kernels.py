@@ -93,20 +93,20 @@ _CUBIC_SIGMA = {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}
 
 
 # --- quintic spline, support 3h (Morris 1996; Morris et al. 1997 eq. 4) --------
-def _p5(x):
-    return jnp.maximum(x, 0.0) ** 5
+def _truncated_power_spline(power: int, terms):
+    """f(q) = sum_k c_k (a_k - q)_+^power and its derivative, for ``terms`` = ((c_k, a_k), ...):
+    the form of Morris's quartic and quintic splines."""
+
+    def f(q):
+        return sum(c * jnp.maximum(a - q, 0.0) ** power for c, a in terms)
+
+    def df(q):
+        return sum(-power * c * jnp.maximum(a - q, 0.0) ** (power - 1) for c, a in terms)
+
+    return f, df
 
 
-def _dp5(x):
-    return 5.0 * jnp.maximum(x, 0.0) ** 4
-
-
-def _quintic_f(q):
-    return _p5(3.0 - q) - 6.0 * _p5(2.0 - q) + 15.0 * _p5(1.0 - q)
-
-
-def _quintic_df(q):
-    return -_dp5(3.0 - q) + 6.0 * _dp5(2.0 - q) - 15.0 * _dp5(1.0 - q)
+_quintic_f, _quintic_df = _truncated_power_spline(5, ((1.0, 3.0), (-6.0, 2.0), (15.0, 1.0)))
 
 
 # NOTE: the 1-D constant is 1/120 (the seed thesis prints 120/h, a misprint).
@@ -173,20 +173,7 @@ _LUCY_SIGMA = {1: 5.0 / 4.0, 2: 5.0 / math.pi, 3: 105.0 / (16.0 * math.pi)}
 
 
 # --- quartic spline, support 2.5h (Morris 1994; thesis 3.44-3.45) -----------------
-def _p4(x):
-    return jnp.maximum(x, 0.0) ** 4
-
-
-def _dp4(x):
-    return 4.0 * jnp.maximum(x, 0.0) ** 3
-
-
-def _quartic_f(q):
-    return _p4(2.5 - q) - 5.0 * _p4(1.5 - q) + 10.0 * _p4(0.5 - q)
-
-
-def _quartic_df(q):
-    return -_dp4(2.5 - q) + 5.0 * _dp4(1.5 - q) - 10.0 * _dp4(0.5 - q)
+_quartic_f, _quartic_df = _truncated_power_spline(4, ((1.0, 2.5), (-5.0, 1.5), (10.0, 0.5)))
 
 
 _QUARTIC_SIGMA = {1: 1.0 / 24.0, 2: 96.0 / (1199.0 * math.pi), 3: 1.0 / (20.0 * math.pi)}

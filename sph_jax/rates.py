@@ -206,7 +206,8 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dv_f = state.vt[:nf] - state.v[:nf]  # v~ - v; zero on walls, so their A vanishes
         cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), x.dtype)]))
     if scene.artificial_viscosity:
-        cols.append(eos.sound_speed(scene, rho, params)[:, None])
+        c_all = eos.sound_speed(scene, rho, params)
+        cols.append(c_all[:, None])
     if eps is not None:
         cols.append(eps.reshape(n, dim * dim))
     feats = _gather(jnp.concatenate(cols, axis=1), pf.j)
@@ -225,7 +226,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dv_j = feats[..., c:c + dim]
         c += dim
     if scene.artificial_viscosity:
-        c_f = eos.sound_speed(scene, rho_f, params)
+        c_f = c_all[:nf]
         cons = cons + artificial_viscosity_monaghan_pair(
             pf, h_f, params.alpha, params.beta, c_f, feats[..., c], rho_f, rho_j, v_f, v_j, m_j)
         c += 1

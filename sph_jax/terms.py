@@ -32,6 +32,7 @@ __all__ = [
     "wall_pair_geometry",
     "density_summation",
     "density_normalised",
+    "shepard_filter",
     "continuity_density_rate",
     "pressure_pair",
     "pressure_monaghan_pair",
@@ -108,6 +109,20 @@ def density_summation(pairs: Pairs, m_i, w0):
     return m_i * (w0 + jnp.sum(pairs.w, axis=1))
 
 
+def shepard_filter(pairs: Pairs, w0, f_i, vol_i, f_j, vol_j):
+    """CSPM kernel-normalised value of a field, thesis eq. (3.68):
+
+    f_i <- (f_i V_i W_ii + sum_j f_j V_j W_ij) / (V_i W_ii + sum_j V_j W_ij).
+
+    Exact for a constant field whatever the particle distribution, and restores
+    the C0 consistency a truncated support loses near a boundary.
+    Args: w0 = W(0, h); f_i, vol_i ``(T,)``; f_j, vol_j ``(T, K)``. Returns ``(T,)``.
+    """
+    wv = jnp.where(pairs.mask, vol_j, 0.0) * pairs.w
+    num = f_i * vol_i * w0 + jnp.sum(f_j * wv, axis=1)
+    return num / (vol_i * w0 + jnp.sum(wv, axis=1))
+
+
 def density_normalised(pairs: Pairs, m_i, rho_i, m_j, rho_j, w0):
     """Normalised summation density (Randles & Libersky 1996; thesis 4.14):
 
@@ -121,9 +136,7 @@ def density_normalised(pairs: Pairs, m_i, rho_i, m_j, rho_j, w0):
     Args: m_i, rho_i ``(T,)``; m_j, rho_j ``(T, K)``; w0 = W(0, h) (scalar or ``(T,)``).
     """
     rho_j = jnp.where(pairs.mask, rho_j, 1.0)  # padded slots hold 0: never divide by it
-    num = m_i * w0 + jnp.sum(m_j * pairs.w, axis=1)
-    den = m_i / rho_i * w0 + jnp.sum(jnp.where(pairs.mask, m_j / rho_j, 0.0) * pairs.w, axis=1)
-    return num / den
+    return shepard_filter(pairs, w0, rho_i, m_i / rho_i, rho_j, m_j / rho_j)
 
 
 def continuity_density_rate(pairs: Pairs, v_i, v_j, m_j):
