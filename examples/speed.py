@@ -26,6 +26,9 @@ def measure(nx, n_steps=1000, re=100.0):
     out, _ = sph_jax.simulate(scene, out, params, n_steps)
     jax.block_until_ready(out)
     t = min(t_first, time.perf_counter() - t0)
+    if int(out.status):  # a frozen (failed) state would time a different computation
+        raise RuntimeError(f"nx = {nx}: the timed run failed at step {int(out.fail_step)}: "
+                           f"{sph_jax.describe_status(int(out.status))}")
     return {"nx": nx, "n_particles": scene.n, "n_fluid": scene.n_fluid, "steps": n_steps,
             "seconds": t, "steps_per_s": n_steps / t, "particle_steps_per_s": n_steps * scene.n / t,
             "fluid_particle_steps_per_s": n_steps * scene.n_fluid / t,

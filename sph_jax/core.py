@@ -301,6 +301,11 @@ class Params(eqx.Module):
     repulsion_strength: Array = eqx.field(converter=_as_float, default=0.0)
     repulsion_radius: Array = eqx.field(converter=_as_float, default=0.0)
 
+    def __check_init__(self):
+        from .validation import check_params  # ranges of concrete values; tracers pass
+
+        check_params(self)
+
 
 class State(eqx.Module):
     """Particle state carried through the scan.

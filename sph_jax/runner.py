@@ -29,8 +29,9 @@ from . import neighbours as nbl
 from .core import Params, Scene, State, Status, describe_status
 from .corrections import smoothing_length_from_density
 from .step import evaluate_rates, make_step
+from .validation import check_inputs, check_time_step
 
-__all__ = ["simulate", "initialise", "relax", "run", "RunResult", "kinetic_energy",
+__all__ = ["simulate", "fit_capacity", "initialise", "relax", "run", "RunResult", "kinetic_energy",
            "SimulationError"]
 
 
@@ -236,6 +237,11 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     ``steady_chunks`` before them, |dE/dt| / E [1/time], is compared with
     ``steady_tol``; below it (and t >= t_min) the run stops.
 
+    Inputs are checked first (``validation.check_inputs``: shapes, particles in
+    the box, parameter ranges, h against ``Scene.h_max``, buffers large enough
+    for the initial positions; ``ValueError``), and a time step above
+    ``stable_dt`` warns (``validation.TimeStepWarning``).
+
     Frames (every ``save_every`` steps, which must divide ``chunk_steps``; the
     step count is rounded up to a multiple of it) are kept up to a failure.
     On neighbour overflow the scene's capacities grow by 1.5x (on a smoothing
@@ -249,6 +255,9 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     dt = float(params.dt)
     if not dt > 0:
         raise ValueError(f"params.dt must be > 0, got dt={dt}")
+    check_inputs(scene, state, params)
+    u_max = max(abs(float(params.lid_velocity)), float(jnp.max(jnp.abs(state.v))))
+    check_time_step(scene, params, u_max)
     total = n_steps if n_steps is not None else int(math.ceil(t_end / dt - 1e-9))
     if chunk_steps < 1:
         raise ValueError(f"chunk_steps must be >= 1, got chunk_steps={chunk_steps}")
@@ -330,6 +339,37 @@ def _energy_rate(times, energies, w):
     if not new > 0 or not span > 0:
         return None
     return float(abs(new - old) / (new * span))
+
+
+def fit_capacity(scene: Scene, state: State, params_list, n_steps: int, *,
+                 checkpoint=False, max_reallocations: int = 8) -> Scene:
+    """Host-side: grow the scene's buffers until ``simulate(..., n_steps)`` does not overflow.
+
+    For differentiating or vmapping ``simulate`` directly (``run`` regrows by
+    itself): runs ``n_steps`` forward for each ``Params`` in ``params_list`` (one
+    or several, e.g. the ends of a calibration's range) and grows the capacities
+    (``_grow``) after an overflow until none is flagged, then adds one more
+    neighbour slot of margin for nearby parameters. Raises ``SimulationError``
+    on any other failure (naming step and cause).
+    """
+    if isinstance(params_list, Params):
+        params_list = [params_list]
+    overflow = Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
+    for p in params_list:
+        check_inputs(scene, state, p, capacity=False)
+        for _ in range(max_reallocations + 1):
+            final, _ = simulate(scene, state, p, n_steps, checkpoint=checkpoint)
+            code = int(final.status)
+            if code & ~int(overflow):
+                raise SimulationError(f"fit_capacity: {describe_status(code)} at step "
+                                      f"{int(final.fail_step)}", final)
+            if not code:
+                break
+            scene = _grow(scene, code, np.asarray(state.x))
+        else:
+            raise SimulationError(f"fit_capacity: still overflowing after {max_reallocations} "
+                                  "reallocations", final)
+    return scene.replace(neighbour_capacity=scene.neighbour_capacity + 1)
 
 
 def _grow(scene: Scene, code: int, x) -> Scene:

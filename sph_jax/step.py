@@ -96,9 +96,11 @@ def check_status(scene: Scene, state: State, params: Params, nl_status):
     walled = ~np.asarray(scene.periodic)
     outside = (x < jnp.asarray(lo, x.dtype)) | (x > jnp.asarray(hi, x.dtype))
     escaped = jnp.any(outside & walled)
-    if scene.smoothing_length != "constant":
-        too_long = jnp.max(state.h[:nf]) > scene.h_max * (1.0 + 1e-6)
-        nl_status = nl_status | jnp.where(too_long & finite, int(Status.SMOOTHING_LENGTH), 0)
+    # h past the grid's h_max would silently miss neighbours (a traced Params.h under
+    # grad / vmap cannot be checked at build time)
+    h_top = jnp.max(state.h[:nf]) if scene.smoothing_length != "constant" else params.h
+    too_long = h_top > scene.h_max * (1.0 + 1e-6)
+    nl_status = nl_status | jnp.where(too_long & finite, int(Status.SMOOTHING_LENGTH), 0)
     bits = (nl_status
             | jnp.where(finite, 0, int(Status.NONFINITE))
             | jnp.where(dens_bad & finite, int(Status.DENSITY_RANGE), 0)

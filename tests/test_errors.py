@@ -69,12 +69,121 @@ def test_run_blow_up_reports_step_and_cause():
     scene, state, params = cavity.setup(re=100.0, nx=10)
     import equinox as eqx
 
+    from sph_jax.validation import TimeStepWarning
+
     bad = eqx.tree_at(lambda p: p.dt, params, params.dt * 40)  # far above the CFL limit
-    res = sph_jax.run(scene, state, bad, n_steps=400, chunk_steps=50, save_every=10,
-                      progress=False)
+    with pytest.warns(TimeStepWarning):
+        res = sph_jax.run(scene, state, bad, n_steps=400, chunk_steps=50, save_every=10,
+                          progress=False)
     assert res.failed and "step" in res.message
     assert int(res.state.fail_step) > 0
     assert np.all(np.isfinite(np.asarray(res.state.x)))  # last good state kept
     assert all(int(f.status) == 0 for f in res.frames)
-    with pytest.raises(sph_jax.SimulationError, match="step"):
+    with pytest.raises(sph_jax.SimulationError, match="step"), pytest.warns(TimeStepWarning):
         sph_jax.run(scene, state, bad, n_steps=400, chunk_steps=50, progress=False, throw=True)
+
+
+# --- issue 7: bad input at build time ------------------------------------------------------
+
+def _small():
+    return cavity.setup(re=100.0, nx=6)
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("h", 0.0, "> 0"), ("h", -0.1, "> 0"), ("c0", 0.0, "> 0"), ("nu", -1e-3, ">= 0"),
+    ("dt", 0.0, "> 0"), ("rho0", -1.0, "> 0"), ("alpha", -0.5, ">= 0"),
+    ("xsph_eps", 1.5, "in \\[0, 1\\]"), ("h", float("nan"), "finite"),
+])
+def test_params_reject_out_of_range_values(name, value, words):
+    kw = dict(h=0.1, c0=10.0, nu=0.01, rho0=1.0, lid_velocity=1.0, dt=1e-3,
+              body_force=np.zeros(2))
+    kw[name] = value
+    with pytest.raises(ValueError, match=f"Params.{name} must be {words}"):
+        sph_jax.Params(**kw)
+
+
+def test_params_under_vmap_are_not_checked_eagerly():
+    import jax
+    import jax.numpy as jnp
+
+    _, _, params = _small()
+    out = jax.vmap(lambda h: sph_jax.Params(h=h, c0=params.c0, nu=params.nu, rho0=1.0,
+                                             lid_velocity=1.0, dt=params.dt,
+                                             body_force=jnp.zeros(2)).h)(jnp.array([0.1, 0.2]))
+    assert out.shape == (2,)
+
+
+def test_time_step_above_the_stable_one_warns_with_the_limit():
+    import equinox as eqx
+
+    from sph_jax.validation import TimeStepWarning
+
+    scene, state, params = _small()
+    bad = eqx.tree_at(lambda p: p.dt, params, params.dt * 3)
+    with pytest.warns(TimeStepWarning, match="stable time step"):
+        sph_jax.run(scene, state, bad, n_steps=2, progress=False)
+
+
+def test_h_above_the_grid_cut_off_is_rejected():
+    import equinox as eqx
+
+    scene, state, params = _small()
+    big = eqx.tree_at(lambda p: p.h, params, params.h * 1.5)
+    with pytest.raises(ValueError, match="Params.h must be <= Scene.h_max"):
+        sph_jax.run(scene, state, big, n_steps=2, progress=False)
+
+
+def test_traced_h_above_the_cut_off_sets_a_status_bit():
+    import equinox as eqx
+    import jax
+
+    scene, state, params = _small()
+    big = eqx.tree_at(lambda p: p.h, params, params.h * 1.5)
+    out, _ = jax.jit(lambda p: sph_jax.simulate(scene, state, p, 2))(big)
+    assert int(out.status) & sph_jax.Status.SMOOTHING_LENGTH
+
+
+def test_particles_outside_the_box_are_rejected():
+    import equinox as eqx
+
+    scene, state, params = _small()
+    x = np.asarray(state.x).copy()
+    x[3] = [scene.box_hi[0] + 0.5, 0.5]
+    with pytest.raises(ValueError, match="state.x must lie inside the box"):
+        sph_jax.run(scene, eqx.tree_at(lambda s: s.x, state, x), params, n_steps=2,
+                    progress=False)
+    x = np.asarray(state.x).copy()
+    x[0] = [-0.01, 0.5]  # in the wall layers, but a fluid particle
+    with pytest.raises(ValueError, match="fluid particles must lie inside the fluid bounds"):
+        sph_jax.run(scene, eqx.tree_at(lambda s: s.x, state, x), params, n_steps=2,
+                    progress=False)
+
+
+def test_state_of_another_scene_is_rejected():
+    scene, _, params = _small()
+    _, other, _ = cavity.setup(re=100.0, nx=7)
+    with pytest.raises(ValueError, match="state.x must have shape"):
+        sph_jax.run(scene, other, params, n_steps=2, progress=False)
+
+
+def test_bad_state_values_are_rejected():
+    import equinox as eqx
+
+    scene, state, params = _small()
+    rho = np.asarray(state.rho).copy()
+    rho[5] = -1.0
+    with pytest.raises(ValueError, match="state.rho must be > 0"):
+        sph_jax.run(scene, eqx.tree_at(lambda s: s.rho, state, rho), params, n_steps=2,
+                    progress=False)
+    v = np.asarray(state.v).copy()
+    v[2, 1] = np.nan
+    with pytest.raises(ValueError, match="state.v must be finite"):
+        sph_jax.run(scene, eqx.tree_at(lambda s: s.v, state, v), params, n_steps=2,
+                    progress=False)
+
+
+@pytest.mark.parametrize("name", ["neighbour_capacity", "cell_capacity"])
+def test_buffers_too_small_for_the_start_are_rejected(name):
+    scene, state, params = _small()
+    with pytest.raises(ValueError, match=f"Scene.{name} must be >= "):
+        sph_jax.run(scene.replace(**{name: 2}), state, params, n_steps=2, progress=False)

@@ -93,9 +93,14 @@ def test_rates_on_grid_equal_all_pairs():
 
 def test_runner_reallocates_on_overflow_and_gives_the_same_result():
     scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
-    ref = sph_jax.run(scene, state, params, n_steps=40, chunk_steps=20, progress=False)
-    tight = scene.replace(neighbour_capacity=8, cell_capacity=4)
-    res = sph_jax.run(tight, state, params, n_steps=40, chunk_steps=20, progress=False)
+    spin = sph_jax.run(scene, state, params, n_steps=200, chunk_steps=200, progress=False)
+    scene, state = spin.scene, spin.state  # a moving flow, so that neighbour counts change
+    ref = sph_jax.run(scene, state, params, n_steps=200, chunk_steps=50, progress=False)
+    # exactly what the start needs (run refuses less): it overflows once the particles move
+    tight = nbl.allocate(scene, state.x, capacity_multiplier=1.0, extra=0,
+                         neighbour_multiplier=1.0, neighbour_extra=0)
+    res = sph_jax.run(tight, state, params, n_steps=200, chunk_steps=50, progress=False)
     assert res.n_reallocations >= 1 and not res.failed
-    assert res.scene.neighbour_capacity > 8
+    assert (res.scene.neighbour_capacity, res.scene.cell_capacity) != (
+        tight.neighbour_capacity, tight.cell_capacity)
     np.testing.assert_allclose(res.state.x, ref.state.x, atol=1e-12)

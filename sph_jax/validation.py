@@ -1,0 +1,136 @@
+"""Build-time checks of a (scene, state, params) triple: clear ``ValueError``s, not NaNs later.
+
+``check_params`` runs when a ``Params`` is constructed with concrete values
+(``Params.__check_init__``); ``check_inputs`` and ``check_time_step`` are
+called by ``run`` (and ``check_inputs`` by ``fit_capacity``) before anything
+is compiled. Every message names the argument, its value and the valid range.
+Traced values (inside ``jit``, ``grad``, ``vmap``) cannot be checked here: the
+step's status bits report what goes wrong there (an h past ``Scene.h_max``
+included), and ``gradients.checked`` makes an objective NaN.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import jax
+import numpy as np
+
+__all__ = ["check_params", "check_state", "check_inputs", "check_time_step",
+           "TimeStepWarning"]
+
+
+class TimeStepWarning(UserWarning):
+    """``Params.dt`` is above the stable time step (``stable_dt``)."""
+
+
+def _concrete(x):
+    return not isinstance(x, jax.core.Tracer)
+
+
+# name: (test, valid range in words)
+_PARAM_RULES = {
+    "h": (lambda v: v > 0, "> 0"),
+    "c0": (lambda v: v > 0, "> 0"),
+    "nu": (lambda v: v >= 0, ">= 0"),
+    "rho0": (lambda v: v > 0, "> 0"),
+    "dt": (lambda v: v > 0, "> 0"),
+    "alpha": (lambda v: v >= 0, ">= 0"),
+    "beta": (lambda v: v >= 0, ">= 0"),
+    "p_background": (lambda v: v >= 0, ">= 0"),
+    "xsph_eps": (lambda v: (v >= 0) & (v <= 1), "in [0, 1]"),
+    "repulsion_strength": (lambda v: v >= 0, ">= 0"),
+    "repulsion_radius": (lambda v: v >= 0, ">= 0"),
+}
+
+
+def check_params(params) -> None:
+    """Every concrete leaf finite and in its valid range (batched leaves: every entry)."""
+    for name in ("h", "c0", "nu", "rho0", "lid_velocity", "dt", "body_force", *_PARAM_RULES):
+        value = getattr(params, name)
+        if not _concrete(value):
+            continue
+        v = np.asarray(value)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"Params.{name} must be finite, got {name}={_show(v)}")
+        rule = _PARAM_RULES.get(name)
+        if rule is not None and not np.all(rule[0](v)):
+            raise ValueError(f"Params.{name} must be {rule[1]}, got {name}={_show(v)}")
+
+
+def _show(v):
+    return repr(float(v)) if v.ndim == 0 else np.array2string(v, threshold=6)
+
+
+def check_state(scene, state) -> None:
+    """Shapes consistent with the scene; particles inside the box (and the fluid
+    inside its bounds); finite positions, velocities and positive density and mass."""
+    n, dim = scene.n, scene.dim
+    for name, shape in (("x", (n, dim)), ("v", (n, dim)), ("rho", (n,)), ("m", (n,)),
+                        ("kind", (n,))):
+        got = tuple(getattr(state, name).shape)
+        if got != shape:
+            raise ValueError(f"state.{name} must have shape {shape} for this scene "
+                             f"(n = {n} particles, dim = {dim}), got state.{name}.shape={got}")
+    if not all(_concrete(getattr(state, k)) for k in ("x", "v", "rho", "m")):
+        return
+    x = np.asarray(state.x)
+    for name in ("x", "v"):
+        a = np.asarray(getattr(state, name))
+        if not np.all(np.isfinite(a)):
+            i = int(np.argwhere(~np.isfinite(a))[0, 0])
+            raise ValueError(f"state.{name} must be finite, got state.{name}[{i}]={a[i]}")
+    for name in ("rho", "m"):
+        a = np.asarray(getattr(state, name))
+        if not np.all(a > 0):
+            i = int(np.argmin(a))
+            raise ValueError(f"state.{name} must be > 0, got state.{name}[{i}]={a[i]!r}")
+    closed = ~np.asarray(scene.periodic)
+    for what, pts, (lo, hi) in (
+            ("state.x must lie inside the box [box_lo, box_hi]", x, (scene.box_lo, scene.box_hi)),
+            ("fluid particles must lie inside the fluid bounds", x[: scene.n_fluid],
+             scene.fluid_bounds)):
+        out = np.any(((pts < np.asarray(lo)) | (pts > np.asarray(hi))) & closed, axis=1)
+        if out.any():
+            i = int(np.argmax(out))
+            raise ValueError(f"{what} = [{tuple(lo)}, {tuple(hi)}] on non-periodic axes, got "
+                             f"state.x[{i}]={pts[i]} ({int(out.sum())} particles outside)")
+
+
+def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
+    """``check_state``, ``check_params``, h against the static grid, and (with
+    ``capacity``) the neighbour and cell buffers against the initial positions."""
+    check_state(scene, state)
+    check_params(params)
+    if _concrete(params.h):
+        h = float(np.max(np.asarray(params.h)))
+        if h > scene.h_max * (1 + 1e-9):
+            raise ValueError(
+                f"Params.h must be <= Scene.h_max = {scene.h_max} (the grid's cells are "
+                f"cut-off = support x h_max + skin = {scene.cutoff:.4g} wide, so a kernel of "
+                f"support {scene.support} x h = {scene.support * h:.4g} would miss neighbours), "
+                f"got h={h}; raise h_max and call neighbours.allocate")
+    if capacity and _concrete(state.x):
+        from . import neighbours as nbl
+
+        sized = nbl.allocate(scene, np.asarray(state.x), capacity_multiplier=1.0, extra=0,
+                             neighbour_multiplier=1.0, neighbour_extra=0)
+        for name in ("neighbour_capacity", "cell_capacity"):
+            need, have = getattr(sized, name), getattr(scene, name)
+            if need > have:
+                raise ValueError(
+                    f"Scene.{name} must be >= {need} (what the initial positions already need), "
+                    f"got {name}={have}; size it with neighbours.allocate(scene, state.x)")
+
+
+def check_time_step(scene, params, u_max: float, *, rule: str = "cfl") -> float:
+    """Warn (``TimeStepWarning``) when ``params.dt`` exceeds ``stable_dt``; return the limit."""
+    from .step import stable_dt
+
+    limit = stable_dt(scene, params, u_max, rule=rule)
+    dt = float(np.max(np.asarray(params.dt)))
+    if dt > limit * (1 + 1e-6):
+        warnings.warn(f"Params.dt = {dt:.4g} is {dt / limit:.2f}x the stable time step "
+                      f"{limit:.4g} (stable_dt, rule={rule!r}, u_max={u_max:.3g}); expect a "
+                      "blow-up", TimeStepWarning, stacklevel=3)
+    return limit
