@@ -12,7 +12,32 @@ positions. The neighbour topology (which pairs are listed) is not: the search
 runs on ``lax.stop_gradient`` positions, and a pair entering or leaving the
 list contributes nothing at the kernel's edge, so the result is smooth anyway.
 h may be differentiated as long as it stays below ``Scene.h_max`` (the grid
-cut-off is static; the kernel uses the traced h).
+cut-off is static; the kernel uses the traced h). The neighbour buffers are
+static too: size them for the whole rollout with ``runner.fit_capacity`` and
+guard the objective with ``checked``, or a rollout that overflowed (frozen at
+that step) is differentiated without a word.
+
+Which mode, and how far (measured on the nx = 10 cavity at Re = 100, float64,
+``examples/gradient_horizon.py``, ``examples/gradient_memory.py``):
+
+* A handful of parameters: forward mode (``jax.jvp`` / ``jax.jacfwd``), one
+  pass per direction, no stored trajectory, the same cost as ~2 forward runs.
+* Many parameters or a vector-valued calibration: reverse mode
+  (``jax.grad``) with ``simulate(..., checkpoint="nested")``: 2000 steps at
+  nx = 30 in float32 peak at 1.2 GB (``"step"`` 1.6 GB, none 23 GB) and cost
+  5x a forward run.
+* Horizon: SPH particle motion is chaotic. The tangent d x / d log p grows like
+  exp(lambda t) with lambda ~ 2-3 U/L here (max |dx/dlog h| / dx = 0.6 after
+  200 steps = 0.4 L/U, 130 after 2 L/U, 9e3 after 4 L/U, 3e8 after 8 L/U).
+  AD stays the exact derivative of the discrete map, but beyond a few L/U it
+  describes one chaotic trajectory, not the flow's statistics: finite
+  differences agree to 1e-8 up to ~2 L/U and to 1e-4 at 4 L/U, and not at
+  all at 8 L/U. A shorter dt does not help or hurt: 2000 steps at dt / 4
+  (1 L/U) check to <= 4e-5. For an objective of a statistically steady flow,
+  differentiate short windows (``calibration.calibrate`` with a carry).
+* Monaghan's artificial viscosity switches off for separating pairs (v.r >= 0),
+  a kink: with it on, finite differences at large eps fall erratically rather
+  than as eps^2 (a pair changing sides between the +eps and -eps runs).
 """
 
 from __future__ import annotations
@@ -24,7 +49,20 @@ import numpy as np
 
 from .core import Params
 
-__all__ = ["direction", "taylor_test"]
+__all__ = ["direction", "taylor_test", "checked"]
+
+
+def checked(value, state):
+    """``value`` where the rollout that made ``state`` succeeded, NaN where it failed.
+
+    ``simulate`` never raises inside jit: an overflow or blow-up only sets
+    ``State.status`` and freezes the state, whose observables (and gradients)
+    would then silently belong to an earlier step. Wrap an objective in this
+    so the failure shows (``calibration.calibrate`` stops on a NaN loss); size
+    the buffers with ``runner.fit_capacity`` first. The derivative is
+    unchanged where the run succeeded.
+    """
+    return jnp.where(state.status == 0, value, jnp.nan)
 
 
 def direction(params: Params, names, *, seed: int = 0, relative: bool = True) -> Params:

@@ -12,6 +12,7 @@ differentiates a rollout end to end. The interpolation sums over all particles
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -19,8 +20,8 @@ from .analysis import sample_velocity
 from .core import Params, Scene, State
 from .runner import kinetic_energy
 
-__all__ = ["centreline_profile", "centreline_error", "ghia_reference", "kinetic_energy",
-           "psi_min"]
+__all__ = ["centreline_profile", "centreline_residuals", "centreline_error",
+           "averaged_centreline_error", "ghia_reference", "kinetic_energy", "psi_min"]
 
 
 def centreline_profile(scene: Scene, state: State, params: Params, positions, *,
@@ -50,6 +51,33 @@ def ghia_reference(re: int) -> dict:
     return out
 
 
+def _residuals(profile, reference: dict, components, u_scale):
+    """own / U - reference for each component present; ``profile(comp, pos)`` gives own."""
+    out = []
+    for comp in components:
+        if comp not in reference:
+            continue
+        pos, val = reference[comp]
+        own = profile(comp, pos)
+        out.append(own / u_scale - jnp.asarray(val, own.dtype))
+    if not out:
+        raise ValueError(f"reference has none of the components {components}")
+    return jnp.concatenate(out)
+
+
+def centreline_residuals(scene: Scene, state: State, params: Params, reference: dict, *,
+                         length: float = 1.0, lid_velocity=None, components=("u", "v")):
+    """own / U - reference at every reference point, u points first: ``(M,)``.
+
+    Args as ``centreline_error``; the least-squares residuals behind it (for
+    Gauss-Newton curvature, ``calibration.gauss_newton``).
+    """
+    u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
+    return _residuals(lambda c, pos: centreline_profile(scene, state, params, pos, component=c,
+                                                        length=length),
+                      reference, components, u_scale)
+
+
 def centreline_error(scene: Scene, state: State, params: Params, reference: dict, *,
                      length: float = 1.0, lid_velocity=None, components=("u", "v")):
     """RMS difference between the state's centreline profiles and ``reference``.
@@ -61,18 +89,29 @@ def centreline_error(scene: Scene, state: State, params: Params, reference: dict
       lid_velocity: the velocity scale U (default ``params.lid_velocity``, traced).
     Returns a scalar: sqrt(mean over every reference point of (own / U - ref)^2).
     """
+    r = centreline_residuals(scene, state, params, reference, length=length,
+                             lid_velocity=lid_velocity, components=components)
+    return jnp.sqrt(jnp.mean(r**2))
+
+
+def averaged_centreline_error(scene: Scene, frames: State, params: Params, reference: dict,
+                              *, length: float = 1.0, lid_velocity=None,
+                              components=("u", "v")):
+    """``centreline_error`` of the time-averaged profiles of ``frames``.
+
+    ``frames``: a ``State`` stacked along a leading axis (``simulate``'s frames
+    with the default ``save_fn``). A flow that fluctuates about a steady state
+    (SPH particle noise, a vortex still settling) gives a snapshot error that
+    jumps from frame to frame; the mean profile's error does not.
+    """
     u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
-    sq, count = 0.0, 0
-    for comp in components:
-        if comp not in reference:
-            continue
-        pos, val = reference[comp]
-        own = centreline_profile(scene, state, params, pos, component=comp, length=length)
-        sq = sq + jnp.sum((own / u_scale - jnp.asarray(val, own.dtype)) ** 2)
-        count += len(pos)
-    if count == 0:
-        raise ValueError(f"reference has none of the components {components}")
-    return jnp.sqrt(sq / count)
+
+    def mean_profile(c, pos):
+        return jnp.mean(jax.vmap(lambda s: centreline_profile(
+            scene, s, params, pos, component=c, length=length))(frames), axis=0)
+
+    r = _residuals(mean_profile, reference, components, u_scale)
+    return jnp.sqrt(jnp.mean(r**2))
 
 
 def psi_min(scene: Scene, state: State, params: Params, *, n_grid: int = 33,

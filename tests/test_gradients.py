@@ -10,7 +10,7 @@ import sph_jax
 from sph_jax import neighbours as nbl
 from sph_jax.analysis import analyse_cavity
 from sph_jax.cases import cavity
-from sph_jax.gradients import direction, taylor_test
+from sph_jax.gradients import checked, direction, taylor_test
 from sph_jax.observables import centreline_error, ghia_reference, psi_min
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
@@ -31,7 +31,7 @@ def _objective(problem, n_steps, checkpoint="nested"):
 
     def f(p):
         s, _ = sph_jax.simulate(scene, state, p, n_steps, checkpoint=checkpoint)
-        return centreline_error(scene, s, p, ref)
+        return checked(centreline_error(scene, s, p, ref), s)
 
     return f
 
@@ -89,7 +89,14 @@ def test_observables_agree_with_the_analysis():
 
 @pytest.mark.slow
 def test_taylor_2000_steps(problem):
-    params = problem[2]
+    """2000 steps at a quarter of the default dt (t = 1 L/U, about 2 Lyapunov times
+    of this flow): the step count is not what limits a check of the gradient, the
+    physical horizon is (examples/gradient_horizon.py: at the default dt, 2000
+    steps = 4 L/U and the tangents have grown 1e3-1e4 fold)."""
+    scene, state, params, ref = problem
+    params = eqx.tree_at(lambda p: p.dt, params, 0.25 * params.dt)
+    scene = sph_jax.runner.fit_capacity(scene, state, params, 2000)
     t = direction(params, NAMES, seed=2)
-    r = taylor_test(_objective(problem, 2000), params, t, eps=(1e-3, 1e-4, 1e-5, 1e-6))
+    r = taylor_test(_objective((scene, state, params, ref), 2000), params, t,
+                    eps=(1e-3, 1e-4, 1e-5, 1e-6))
     assert min(r["rel_err"]) <= 1e-4, r
