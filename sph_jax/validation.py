@@ -104,7 +104,7 @@ def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
     check_params(params)
     if _concrete(params.h):
         h = float(np.max(np.asarray(params.h)))
-        if h > scene.h_max * (1 + 1e-9):
+        if h > scene.h_max * (1 + 1e-6):  # float32 rounding of h itself
             raise ValueError(
                 f"Params.h must be <= Scene.h_max = {scene.h_max} (the grid's cells are "
                 f"cut-off = support x h_max + skin = {scene.cutoff:.4g} wide, so a kernel of "
