@@ -219,7 +219,21 @@ def main(argv=None):
     w.add_argument("--t-end", type=float, default=40.0)
     w.add_argument("--t-min", type=float, default=10.0)
     w.add_argument("--no-progress", action="store_true")
+    st = sub.add_parser("stress", help="stability map: cavity and Taylor-Green over c0, CFL, Re, "
+                        "resolution, initial disorder, float32/float64")
+    st.add_argument("--out", default="stress_out")
+    st.add_argument("--quick", action="store_true", help="3 values per axis, float32 (CI)")
+    st.add_argument("--max-steps", type=int, default=20000)
     args = parser.parse_args(argv)
+    if args.command == "stress":
+        jax.config.update("jax_enable_x64", True)  # the float64 runs; float32 ones are cast
+        from .stability import stress_test
+
+        s = stress_test(args.out, quick=args.quick, max_steps=args.max_steps)["summary"]
+        print(f"{s['runs']} runs, {s['unstable']} unstable, defaults stable: "
+              f"{s['defaults_stable']}, {s['seconds']:.0f} s; wrote {args.out}/stability.json "
+              f"and stability.png")
+        return 0 if s["defaults_stable"] else 1
     if args.command == "sweep":
         try:
             run_cavity_sweep(res=tuple(args.re), nx=args.nx, out=args.out, t_end=args.t_end,
