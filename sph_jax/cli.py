@@ -1,4 +1,5 @@
-"""Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR``.
+"""Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR`` (also ``sweep``,
+``stress``, ``bench``).
 
 Runs the lid-driven cavity to steady state and writes ``summary.json``,
 ``final_state.npz``, ``centrelines.csv``, ``centrelines.png``, ``flow.png``,
@@ -224,7 +225,20 @@ def main(argv=None):
     st.add_argument("--out", default="stress_out")
     st.add_argument("--quick", action="store_true", help="3 values per axis, float32 (CI)")
     st.add_argument("--max-steps", type=int, default=20000)
+    b = sub.add_parser("bench", help="time against error at Re = 100 over resolutions, float32 "
+                       "and float64: bench.json, pareto.png")
+    b.add_argument("--out", default="bench_out")
+    b.add_argument("--nx", type=int, nargs="+", default=[20, 30, 40, 50, 60, 80])
+    b.add_argument("--dtype", nargs="+", default=["float32", "float64"],
+                   choices=["float32", "float64"])
+    b.add_argument("--quick", action="store_true", help="nx 12 and 16, float32, 3 L/U (CI)")
     args = parser.parse_args(argv)
+    if args.command == "bench":
+        from .bench import bench
+
+        bench(args.out, nxs=tuple(args.nx), dtypes=tuple(args.dtype), quick=args.quick)
+        print(f"wrote {args.out}/bench.json and {args.out}/pareto.png")
+        return 0
     if args.command == "stress":
         jax.config.update("jax_enable_x64", True)  # the float64 runs; float32 ones are cast
         from .stability import stress_test
