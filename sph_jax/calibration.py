@@ -55,9 +55,13 @@ def to_unconstrained(params: Params, names, transform: str = "log") -> jax.Array
     return jnp.log(p) if transform == "log" else jnp.log(jnp.expm1(p))
 
 
+def _constrain(theta, transform: str):
+    return jnp.exp(theta) if transform == "log" else jax.nn.softplus(theta)
+
+
 def from_unconstrained(theta, params: Params, names, transform: str = "log") -> Params:
     """``params`` with the named leaves set to exp(theta) or softplus(theta) (traceable)."""
-    p = jnp.exp(theta) if transform == "log" else jax.nn.softplus(theta)
+    p = _constrain(theta, transform)
     vals = tuple(p[k].astype(jnp.asarray(getattr(params, n)).dtype)
                  for k, n in enumerate(names))
     return eqx.tree_at(lambda q: tuple(getattr(q, n) for n in names), params, vals)
@@ -113,7 +117,7 @@ def calibrate(loss, params: Params, names, *, n_iter: int = 100, optimizer=None,
     t0 = time.perf_counter()
     for k in range(int(n_iter) + 1):
         (val, new_carry), g = value_and_grad(theta, carry)
-        vals = np.asarray(jnp.exp(theta) if transform == "log" else jax.nn.softplus(theta))
+        vals = np.asarray(_constrain(theta, transform))
         for key, x in (("loss", float(val)), ("values", vals), ("grad", np.asarray(g)),
                        ("seconds", time.perf_counter() - t0)):
             hist[key].append(x)

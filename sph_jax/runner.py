@@ -252,10 +252,8 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     """
     if (t_end is None) == (n_steps is None):
         raise ValueError("give exactly one of t_end or n_steps")
+    check_inputs(scene, state, params)  # dt > 0 among them
     dt = float(params.dt)
-    if not dt > 0:
-        raise ValueError(f"params.dt must be > 0, got dt={dt}")
-    check_inputs(scene, state, params)
     u_max = max(abs(float(params.lid_velocity)), float(jnp.max(jnp.abs(state.v))))
     check_time_step(scene, params, u_max)
     total = n_steps if n_steps is not None else int(math.ceil(t_end / dt - 1e-9))
