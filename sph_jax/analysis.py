@@ -25,7 +25,8 @@ from .rates import SHEPARD_FLOOR
 from .step import wall_velocity
 
 __all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfunction",
-           "vortex_centre", "stagnation_point", "profile_errors", "analyse_cavity", "velocity_grid"]
+           "vortex_centre", "stagnation_point", "profile_errors", "analyse_cavity", "velocity_grid",
+           "strip_profile", "sample_centreline"]
 
 
 def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
@@ -84,6 +85,51 @@ def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
         acc += np.asarray(f(s, pts))
     acc /= len(states)
     return acc[: len(yp), 0], acc[len(yp):, 1]
+
+
+def strip_profile(scene, states, params, positions, *, component, dx, width=1.0, degree=8,
+                  length=1.0):
+    """The thesis's centreline sampling (its section 6.2, Figures 16-17).
+
+    Fluid particles within a strip of ``width`` particle spacings ``dx`` about the
+    centreline (x = L/2 for ``component="u"``, y = L/2 for ``"v"``), pooled over
+    ``states``, and a least-squares polynomial of ``degree`` in the coordinate
+    along the line, evaluated at ``positions`` (in units of ``length``). The
+    thesis does not give its degree; 8 follows the Re = 100 profile's lid
+    boundary layer to about 0.01 U. Returns ``(values (M,), n_particles)``.
+    """
+    states = states if isinstance(states, (list, tuple)) else [states]
+    across, along, comp = (0, 1, 0) if component == "u" else (1, 0, 1)
+    nf = scene.n_fluid
+    s_all, f_all = [], []
+    for st in states:
+        x, v = np.asarray(st.x[:nf]), np.asarray(st.v[:nf])
+        near = np.abs(x[:, across] - 0.5 * length) <= 0.5 * width * dx * (1 + 1e-9)
+        s_all.append(x[near, along] / length)
+        f_all.append(v[near, comp])
+    s, f = np.concatenate(s_all), np.concatenate(f_all)
+    if len(s) <= degree:
+        raise ValueError(f"strip of width {width} dx holds {len(s)} particles, fewer than "
+                         f"degree + 1 = {degree + 1}; widen it or lower the degree")
+    poly = np.polynomial.Polynomial.fit(s, f, degree)
+    return poly(np.asarray(positions, float)), len(s)
+
+
+def sample_centreline(scene, states, params, positions, *, component, method="sph", dx=None,
+                      length=1.0, **strip):
+    """``component`` ("u" on x = L/2, "v" on y = L/2) at ``positions`` / L.
+
+    ``method="sph"`` (default): Shepard-normalised SPH interpolation with the
+    walls' mirrored velocity (``sample_velocity``); ``"strip"``: the thesis's
+    strip and least-squares fit (``strip_profile``, needs ``dx``).
+    """
+    if method == "strip":
+        return strip_profile(scene, states, params, positions, component=component, dx=dx,
+                             length=length, **strip)[0]
+    if method != "sph":
+        raise ValueError(f"method must be 'sph' or 'strip', got method={method!r}")
+    u, v = centrelines(scene, states, params, positions, positions, length=length)
+    return u if component == "u" else v
 
 
 def velocity_grid(scene, states, params, n_grid=101, *, length=1.0):

@@ -14,6 +14,10 @@ Per row:
 - ``t_steady``: the time in L/U at which the steady test passed.
 - ``peak_rss_mb``.
 - the errors: u and v RMS and max, and the vortex-centre distance to Ghia's.
+
+With ``pysph=PATH`` (a ``pysph`` executable) the same file also holds PySPH's cavity
+example at ``pysph_nx`` in each of its configurations (``sph_jax.bench_pysph``), rows with
+``"code": "pysph"``, measured in the same call, back to back.
 """
 
 from __future__ import annotations
@@ -53,8 +57,13 @@ def _one(nx: int, dtype: str, out: str, t_end, t_min) -> dict:
 
 
 def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = False,
-          t_end=None, t_min=None, log=print) -> list[dict]:
-    """Run every (nx, dtype) in a fresh process; write ``bench.json`` and ``pareto.png``."""
+          t_end=None, t_min=None, pysph: str | None = None, pysph_nx: int = 50,
+          log=print) -> list[dict]:
+    """Run every (nx, dtype) in a fresh process; write ``bench.json`` and ``pareto.png``.
+
+    ``pysph``: path of a ``pysph`` executable; its cavity example at ``pysph_nx`` is timed
+    after ours and added to ``bench.json``.
+    """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if quick:
@@ -69,7 +78,7 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
                 raise RuntimeError(f"bench: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
-            row = json.loads(p.stdout.strip().splitlines()[-1])
+            row = {"code": "sph_jax", **json.loads(p.stdout.strip().splitlines()[-1])}
             rows.append(row)
             log(f"nx = {nx:3d} {dtype}: {row['n_particles']} particles, compile "
                 f"{row['compile_s']:.1f} s, {row['steps_per_s']:.0f} steps/s "
@@ -79,7 +88,12 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
                 f"{row['peak_rss_mb']:.0f} MB; u RMS {row['u_rms']:.4f}, v RMS "
                 f"{row['v_rms']:.4f}, centre {row['vortex_distance']:.4f}")
             (out / "bench.json").write_text(json.dumps(rows, indent=1))  # keep what is done
-    plot_pareto(rows, out / "pareto.png")
+    if pysph:
+        from .bench_pysph import pysph_bench
+
+        rows += pysph_bench(pysph, str(out / "pysph"), nx=pysph_nx, log=log)
+        (out / "bench.json").write_text(json.dumps(rows, indent=1))
+    plot_pareto([r for r in rows if r["code"] == "sph_jax"], out / "pareto.png")
     return rows
 
 
@@ -129,8 +143,11 @@ def main(argv=None):
     ap.add_argument("--dtype", nargs="+", default=["float32", "float64"],
                     choices=["float32", "float64"])
     ap.add_argument("--quick", action="store_true", help="nx 12 and 16, float32, 3 L/U (CI)")
+    ap.add_argument("--pysph", default=None, help="a pysph executable: time its cavity too")
+    ap.add_argument("--pysph-nx", type=int, default=50)
     a = ap.parse_args(argv)
-    bench(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), quick=a.quick)
+    bench(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), quick=a.quick, pysph=a.pysph,
+          pysph_nx=a.pysph_nx)
     print(f"wrote {a.out}/bench.json and {a.out}/pareto.png")
     return 0
 

@@ -1,5 +1,5 @@
 """Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR`` (also ``sweep``,
-``stress``, ``bench``).
+``stress``, ``bench``, ``report``).
 
 Runs the lid-driven cavity to steady state and writes ``summary.json``,
 ``final_state.npz``, ``centrelines.csv``, ``centrelines.png``, ``flow.png``,
@@ -203,7 +203,8 @@ def main(argv=None):
     c.add_argument("--t-end", type=float, default=None,
                    help="max time in L/U (default min(40, 2 Re + 1))")
     c.add_argument("--t-min", type=float, default=None,
-                   help="earliest steady stop in L/U (default min(10, Re / 2))")
+                   help="earliest steady stop in L/U (default min(10, Re / 2), at least 3 "
+                   "for Re >= 1)")
     c.add_argument("--steady-tol", type=float, default=0.01,
                    help="steady when |dE/dt| / E < tol (per L/U) between 3-chunk window means")
     c.add_argument("--average-time", type=float, default=5.0,
@@ -232,11 +233,47 @@ def main(argv=None):
     b.add_argument("--dtype", nargs="+", default=["float32", "float64"],
                    choices=["float32", "float64"])
     b.add_argument("--quick", action="store_true", help="nx 12 and 16, float32, 3 L/U (CI)")
+    b.add_argument("--pysph", default=None,
+                   help="path of a pysph executable: time PySPH's cavity example beside ours")
+    b.add_argument("--pysph-nx", type=int, default=50)
+    r = sub.add_parser("report", help="the thesis's validation chapter: 9 Re x 2 schemes, "
+                       "vortex tables, centreline figures, deviation tables (report.md)")
+    r.add_argument("--out", default="report_out")
+    r.add_argument("--quick", action="store_true", help="Re 0, 10, 100 at nx = 12 (tests)")
+    r.add_argument("--re", type=float, nargs="+", default=None,
+                   help="subset of the thesis's Re (default all nine)")
+    r.add_argument("--schemes", nargs="+", default=["thesis", "modern"],
+                   choices=["thesis", "modern"])
+    r.add_argument("--sampling", default="sph", choices=["sph", "strip"],
+                   help="centreline values: SPH interpolation (default) or the thesis's strip "
+                   "and least-squares polynomial (its section 6.2)")
+    r.add_argument("--nx-thesis", type=int, default=None, help="default 40 (12 with --quick)")
+    r.add_argument("--nx-modern", type=int, default=None, help="default 50 (12 with --quick)")
+    r.add_argument("--rewrite", action="store_true",
+                   help="re-render report.md and the figures from OUT/report.json, no runs")
     args = parser.parse_args(argv)
+    if args.command == "report":
+        jax.config.update("jax_enable_x64", True)  # the thesis's SI units need float64
+        from .report import report, rewrite_report
+
+        if args.rewrite:
+            rewrite_report(args.out)
+            print(f"rewrote {args.out}/report.md from report.json")
+            return 0
+        nx = {k: v for k, v in (("thesis", args.nx_thesis), ("modern", args.nx_modern)) if v}
+        try:
+            rep = report(args.out, res=args.re, schemes=tuple(args.schemes), quick=args.quick,
+                         sampling=args.sampling, nx=nx)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.out}/report.md ({rep['wall_s']:.0f} s)")
+        return 1 if any(c["failed"] for per in rep["cases"].values() for c in per.values()) else 0
     if args.command == "bench":
         from .bench import bench
 
-        bench(args.out, nxs=tuple(args.nx), dtypes=tuple(args.dtype), quick=args.quick)
+        bench(args.out, nxs=tuple(args.nx), dtypes=tuple(args.dtype), quick=args.quick,
+              pysph=args.pysph, pysph_nx=args.pysph_nx)
         print(f"wrote {args.out}/bench.json and {args.out}/pareto.png")
         return 0
     if args.command == "stress":

@@ -78,9 +78,14 @@ def plot_sweep_centrelines(path, analyses, res):
             ax[1].plot(g["x"], g["v_ref"], "o", mfc="none", color=f"C{k}")
     ax[0].set(xlabel="u / U", ylabel="y / L", title="u on x = 0.5 (o: Ghia 1982)")
     ax[1].set(xlabel="x / L", ylabel="v / U", title="v on y = 0.5")
-    for a in ax:
+    finish(fig, ax, path, fontsize=8)
+
+
+def finish(fig, axes, path, *, dpi=120, fontsize=None):
+    """Grid and legend on every axis, then save ``path`` and close the figure."""
+    for a in axes:
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        a.legend(fontsize=fontsize)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)

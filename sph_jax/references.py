@@ -14,10 +14,11 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres", "reference_profiles",
-           "GHIA_RES"]
+__all__ = ["ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres", "seed_centrelines",
+           "reference_profiles", "GHIA_RES", "SEED_RES"]
 
 GHIA_RES = (100, 1000, 3200, 5000, 7500, 10000)
+SEED_RES = (0.0, 0.01, 0.1, 1.0, 10.0, 25.0, 40.0, 50.0, 100.0)  # thesis Tables 1-9
 _MISPRINTS = {(3200, 0.4531), (10000, 0.5)}
 
 
@@ -75,6 +76,29 @@ def seed_vortex_centres(re: float | None = None) -> list[dict]:
     rows = [{"table": int(r["seed_table"]), "re": float(r["re"]), "source": r["source"],
              "xc": float(r["xc"]), "yc": float(r["yc"])} for r in _rows("seed_vortex_centres.csv")]
     return rows if re is None else [r for r in rows if r["re"] == float(re)]
+
+
+def seed_centrelines(re: float | None = None) -> list[dict]:
+    """The thesis's Tables 10-21 (``seed_centrelines.csv``), one dict per table.
+
+    Keys: ``table``, ``re``, ``component`` ("u" on x = 0.5 or "v" on y = 0.5),
+    ``reference`` (its name), and numpy arrays ``position`` (y for u, x for v),
+    ``reference_value``, ``thesis_value``, ``thesis_abs_deviation``, in table order.
+    """
+    tables: dict[int, dict] = {}
+    for r in _rows("seed_centrelines.csv"):
+        t = tables.setdefault(int(r["seed_table"]), {
+            "table": int(r["seed_table"]), "re": float(r["re"]), "component": r["component"],
+            "line": r["line"], "reference": r["reference"], "rows": []})
+        t["rows"].append([float(r[k]) for k in ("position", "reference_value", "thesis_value",
+                                                "thesis_abs_deviation")])
+    out = []
+    for t in sorted(tables.values(), key=lambda t: t["table"]):
+        a = np.array(t.pop("rows"))
+        t.update(position=a[:, 0], reference_value=a[:, 1], thesis_value=a[:, 2],
+                 thesis_abs_deviation=a[:, 3])
+        out.append(t)
+    return out if re is None else [t for t in out if t["re"] == float(re)]
 
 
 def reference_profiles(re: float) -> dict:

@@ -19,3 +19,30 @@ def test_pareto_plot_from_rows(tmp_path):
 def test_failed_child_is_reported(tmp_path):
     with pytest.raises(RuntimeError, match="nx = 3 float32 failed"):
         bench.bench(tmp_path, nxs=(3,), dtypes=("float32",), log=lambda s: None)
+
+
+def _fake_pysph(tmp_path, run_s="2.5", rc=0):
+    exe = tmp_path / "pysph"
+    exe.write_text("#!/bin/sh\necho 'Lid driven cavity :: Re = 100, dt = 0.000454545'\n"
+                   f"echo 'Run took: {run_s} secs'\nexit {rc}\n")
+    exe.chmod(0o755)
+    return str(exe)
+
+
+def test_pysph_timings_are_parsed_from_its_log(tmp_path):
+    from sph_jax.bench_pysph import pysph_bench
+
+    rows = pysph_bench(_fake_pysph(tmp_path), str(tmp_path / "o"), nx=50, tf=1.0,
+                       configs=("serial", "openmp+cache"), tf_full=10.0, log=lambda s: None)
+    assert [r["config"] for r in rows] == ["serial", "openmp+cache", "serial"]
+    r = rows[0]
+    assert r["n_steps"] == 2200 and r["n_particles"] == 62 * 62  # as the example builds it
+    assert r["steps_per_s"] == pytest.approx(2200 / 2.5)
+    assert rows[-1]["time_to_solution"] and rows[-1]["n_steps"] == 22000
+
+
+def test_a_failed_pysph_run_raises(tmp_path):
+    from sph_jax.bench_pysph import pysph_cavity
+
+    with pytest.raises(RuntimeError, match="failed"):
+        pysph_cavity(_fake_pysph(tmp_path, rc=1), str(tmp_path / "o"))

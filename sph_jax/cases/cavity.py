@@ -76,8 +76,15 @@ def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,
 def run_times(re: float, *, t_end: float = 40.0, t_min: float = 10.0):
     """(t_end, t_min) in L/U: the flow settles in about a diffusion time Re L / U at
     low Re and by t ~ 10-20 L / U at Re = 100: t_end = min(t_end, 2 Re + 1),
-    t_min = min(t_min, Re / 2)."""
-    return min(t_end, 2.0 * re + 1.0), min(t_min, 0.5 * re)
+    t_min = min(t_min, Re / 2), and at least 3 for Re >= 1.
+
+    The floor of 3 L/U: the particle arrangement relaxes on the advective time even
+    where the flow itself is viscous-dominated. At Re = 1 (nx = 50) the kinetic energy
+    was steady by t = 0.9, but the vortex centre was still moving: x_c = 0.482 there,
+    0.497 averaged over t = 1.5-3 (Stokes symmetry: 0.5).
+    """
+    floor = 3.0 if re >= 1 else 0.0
+    return min(t_end, 2.0 * re + 1.0), min(t_min, max(floor, 0.5 * re))
 
 
 def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", **options):

@@ -1,0 +1,334 @@
+"""The seed thesis's validation chapter (its chapter 6) as a report: both schemes side by side.
+
+    sph-jax report --out DIR [--quick] [--sampling sph|strip]
+
+For each Reynolds number of the thesis (0, 0.01, 0.1, 1, 10, 25, 40, 50, 100) the cavity is run
+to steady state with ``scheme="thesis"`` (its Liu & Liu 2003 method, 40 x 40) and
+``scheme="modern"`` (the default method), and ``DIR/report.md`` gets
+
+1. the vortex-centre table (thesis Tables 1-9): the thesis's row, every reference row, our two
+   rows, and the thesis's "% difference" |ref - own| / ref x 100 for each of the three;
+2. a centreline figure per Re with reference profiles (thesis Figures 18-23);
+3. the absolute-deviation tables at the references' positions (thesis Tables 10-21);
+4. a summary table (vortex-centre error, mean / max centreline deviation, particles, steps,
+   wall time), with ``report.json`` holding every number.
+
+Run rules (``run_settings``), from the physics rather than tuned per case:
+
+* Re = 0 (Stokes flow) is run at Re = 1e-3: inertia is 1e-3 of the viscous force, far below
+  the discretisation error; Stokes symmetry then puts the vortex centre at x = 0.5.
+* Time unit T = min(L/U, L^2/nu): the advective time, or at Re < 1 the diffusion time. The
+  slowest Stokes mode of the square decays as exp(-52.3 nu t / L^2) (the clamped-plate
+  buckling eigenvalue 5.30 pi^2), so Stokes flow is steady to 1e-4 after 0.18 L^2/nu.
+  t_end = min(40, 2 Re + 1) T and t_min = min(10, max(3, Re / 2)) T for Re >= 1
+  (``cavity.run_times``), 0.6 T and 0.4 T below (Stokes flow is steady to 1e-7 by 0.3 T);
+  the run stops once the kinetic energy changes by less than 1 % per T.
+  Profiles are averaged over the last min(5 T, t_end / 2) of the run.
+* Sound speed: ``cavity.sound_speed_factor`` (modern: c0 = max(10 U, sqrt(nu U / (h delta)),
+  2 nu / h)) and ``cavity.thesis_sound_speed_factor`` (thesis). At low Re, 2 nu / h is the
+  physics, not only free: in a viscous-dominated compressible fluid a density disturbance
+  relaxes in nu / c0^2, which must be short against L^2 / nu, i.e. c0 >> nu / L (with
+  c0 = 6 nu / L at Re = 0.01, nx = 30, the vortex was 9 % weak).
+* Modern scheme below Re = 1: no transport velocity (``modern_options``).
+* The time step is each scheme's (viscous-limited at low Re: about 9 (L/h)^2 steps per
+  diffusion time).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from .references import SEED_RES, seed_centrelines, seed_vortex_centres
+
+__all__ = ["REPORT_RES", "QUICK_RES", "STOKES_RE", "SCHEMES", "run_settings", "run_case",
+           "percent_difference", "vortex_table", "deviation_table", "summary_rows", "report",
+           "reference_check", "load_report", "rewrite_report", "local_cubic"]
+
+REPORT_RES = SEED_RES
+QUICK_RES = (0.0, 10.0, 100.0)
+STOKES_RE = 1e-3
+SCHEMES = ("thesis", "modern")
+THESIS_ROW = "thesis (seed, SPH 40x40)"
+# (table, point) where the thesis's printed absolute deviation is not |thesis - reference|
+# (e.g. Table 13 point 4: |-0.07557 + 0.027| = 0.04857, printed 0.03843); the report
+# recomputes every deviation from the printed values
+THESIS_DEVIATION_SLIPS = [(13, 4), (16, 8), (16, 11), (16, 15), (16, 16), (16, 17), (16, 18),
+                          (18, 4)]
+
+
+def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool = False) -> dict:
+    """Set-up options and run lengths of one case (rules in the module docstring).
+
+    Returns ``{"re", "run_re", "scheme", "nx", "options", "t_unit" (in L/U), "t_end",
+    "t_min", "average" (all three in t_unit), "steady_tol" (per t_unit)}``.
+    """
+    from .cases import cavity
+
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {list(SCHEMES)}, got scheme={scheme!r}")
+    if not re >= 0:
+        raise ValueError(f"re must be >= 0 (0 for Stokes flow), got re={re!r}")
+    run_re = max(float(re), STOKES_RE)
+    if nx is None:
+        nx = 12 if quick else (40 if scheme == "thesis" else 50)
+    if run_re >= 1:
+        t_end, t_min = cavity.run_times(run_re)
+    else:
+        t_end, t_min = 0.6, 0.4
+    if quick:  # coarse and short: a smoke run of every code path, not a validation
+        t_end, t_min = (min(t_end, 2.0), min(t_min, 1.0)) if run_re >= 1 else (0.15, 0.1)
+    options = modern_options(run_re) if scheme == "modern" else {}
+    return {"re": float(re), "run_re": run_re, "scheme": scheme, "nx": int(nx),
+            "options": options, "t_unit": min(1.0, run_re), "t_end": t_end, "t_min": t_min,
+            "average": min(5.0, 0.5 * t_end), "steady_tol": 0.01}
+
+
+def modern_options(run_re: float) -> dict:
+    """Per-Re options of the modern scheme: no transport velocity below Re = 1.
+
+    The transport-velocity formulation (Adami et al. 2013) keeps particles ordered under
+    advection. Below Re = 1 the flow is steady (0.3 L^2 / nu) before a particle has travelled
+    0.3 Re L, so the lattice stays ordered without it, and its background pressure
+    p_b = rho0 c0^2, with the viscous-limited c0 ~ 2 nu / h, only adds error. Measured at
+    nx = 30, Re = 0.01: psi_min -0.109 with it, -0.0997 without (Stokes: -0.1000); nx = 50,
+    Re = 0.1: x_c 0.482 with it, 0.495 without (Stokes symmetry: 0.5). At Re = 1 it is still
+    needed: without it fluid left through the lid at t = 0.8 L/U (nx = 30).
+    """
+    return {"transport_velocity": False} if run_re < 1 else {}
+
+
+def run_case(settings: dict, *, sampling: str = "sph", progress: bool = False) -> dict:
+    """Run one case of ``run_settings`` and analyse it.
+
+    Returns the settings plus ``n_particles``, ``c0_factor``, ``dt``, ``n_steps``, ``t_end_run``
+    (in t_unit), ``steady``, ``failed``, ``message``, ``wall_s``, ``vortex_centre``,
+    ``psi_min``, ``fine`` (u(y), v(x) on 201 points) and ``tables`` (seed table -> values at
+    its positions, by ``sampling``).
+    """
+    from .analysis import analyse_cavity, sample_centreline
+    from .cases import cavity
+    from .runner import run
+
+    t0 = time.perf_counter()
+    scene, state, params = cavity.setup(re=settings["run_re"], nx=settings["nx"],
+                                        scheme=settings["scheme"], **settings["options"])
+    length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+    t_unit = settings["t_unit"] * length / lid
+    dt = float(params.dt)
+    chunk = max(10, int(round(min(1.0, settings["t_end"] / 20) * t_unit / dt / 10)) * 10)
+    res = run(scene, state, params, t_end=settings["t_end"] * t_unit, chunk_steps=chunk,
+              save_every=chunk // 10, steady_tol=settings["steady_tol"] / t_unit,
+              steady_chunks=3, t_min=settings["t_min"] * t_unit, progress=progress)
+    t_last = float(res.state.t)
+    window = min(settings["average"] * t_unit, 0.5 * t_last)
+    frames = [f for f in res.frames if float(f.t) >= t_last - window] or [res.state]
+    a = analyse_cavity(res.scene, frames, params, re=settings["run_re"], length=length,
+                       lid_velocity=lid)
+    tables, other = {}, {}  # the chosen sampling, and the other one for comparison
+    for t in seed_centrelines(settings["re"]):
+        for method, dest in ((sampling, tables), ({"sph": "strip", "strip": "sph"}[sampling],
+                                                   other)):
+            val = sample_centreline(res.scene, frames, params, t["position"],
+                                    component=t["component"], method=method,
+                                    dx=length / settings["nx"], length=length)
+            dest[t["table"]] = (np.asarray(val) / lid).tolist()
+    return {**settings, "sampling": sampling, "n_particles": scene.n_fluid,
+            "n_wall": scene.n_wall + scene.n_moving, "c0_factor": float(params.c0) / lid,
+            "dt": dt, "n_steps": int(res.state.step), "t_end_run": t_last / t_unit,
+            "steady": res.steady, "failed": res.failed, "message": res.message,
+            "wall_s": time.perf_counter() - t0, "averaged_frames": len(frames),
+            "vortex_centre": [float(c) for c in a["vortex_centre"]], "psi_min": a["psi_min"],
+            "fine": {k: np.asarray(v).tolist() for k, v in a["fine"].items()},
+            "tables": tables, "tables_other_sampling": other}
+
+
+def percent_difference(ref: float, own: float) -> float:
+    """The thesis's "% difference" of a vortex coordinate: |ref - own| / ref x 100."""
+    return abs(ref - own) / abs(ref) * 100.0
+
+
+def vortex_table(re: float, cases: dict) -> dict:
+    """Thesis Table 1-9 at ``re`` with our rows. ``cases``: scheme -> run_case result.
+
+    Returns ``{"table", "own": [(label, xc, yc)], "refs": [(source, xc, yc, {label: (%x, %y)})],
+    "mean": {label: (mean %x, mean %y)}}``, labels "thesis" (published) and the schemes.
+    """
+    rows = seed_vortex_centres(re)
+    pub = next(r for r in rows if r["source"] == THESIS_ROW)
+    own = [("thesis (published)", pub["xc"], pub["yc"])]
+    own += [(f"sph_jax {s}", *cases[s]["vortex_centre"]) for s in cases]
+    refs = []
+    for r in rows:
+        if r["source"] == THESIS_ROW:
+            continue
+        d = {lab: (percent_difference(r["xc"], x), percent_difference(r["yc"], y))
+             for lab, x, y in own}
+        refs.append((r["source"], r["xc"], r["yc"], d))
+    mean = {lab: tuple(float(np.mean([ref[3][lab][k] for ref in refs])) for k in (0, 1))
+            for lab, _, _ in own}
+    return {"table": pub["table"], "own": own, "refs": refs, "mean": mean}
+
+
+def deviation_table(table: dict, cases: dict) -> dict:
+    """Thesis Table 10-21 with our values: ``table`` from ``seed_centrelines``.
+
+    Returns ``{"table", "component", "reference", "position", "reference_value",
+    "values": {label: array}, "deviation": {label: array}, "mean": {label}, "max": {label}}``.
+    """
+    ref = table["reference_value"]
+    values = {"thesis (published)": table["thesis_value"]}
+    values.update({f"sph_jax {s}": np.asarray(c["tables"][table["table"]])
+                   for s, c in cases.items()})
+    dev = {k: np.abs(v - ref) for k, v in values.items()}
+    return {"table": table["table"], "component": table["component"], "line": table["line"],
+            "reference": table["reference"], "position": table["position"],
+            "reference_value": ref, "values": values, "deviation": dev,
+            "mean": {k: float(d.mean()) for k, d in dev.items()},
+            "max": {k: float(d.max()) for k, d in dev.items()}}
+
+
+def local_cubic(xs, ys, targets):
+    """Interpolate (xs, ys) at ``targets`` by the cubic through the four nearest points."""
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    ok = np.isfinite(ys)
+    xs, ys = xs[ok], ys[ok]
+    out = []
+    for t in np.atleast_1d(targets):
+        k = np.argsort(np.abs(xs - t))[:4]
+        out.append(np.polyval(np.polyfit(xs[k] - t, ys[k], 3), 0.0))
+    return np.array(out)
+
+
+def reference_check(re: float) -> list[dict]:
+    """How far each thesis reference profile at ``re`` is from a more accurate solution.
+
+    Re = 100: Ghia et al. 1982. 0 < Re <= 1: Chantasiriwan's analytic Stokes solution (the
+    thesis's Tables 10-11; Stokes flow to 4 digits at these Re). The accurate profile is
+    interpolated to the reference's positions by local cubics; returns per table
+    ``{"table", "component", "reference", "against", "mean", "max"}`` of the absolute
+    difference. A solution on the accurate profile deviates from the reference by about
+    this much.
+    """
+    from .references import ghia
+
+    if float(re) == 100.0:
+        g, against = ghia(100), "Ghia et al. 1982"
+    elif 0.0 < float(re) <= 1.0:
+        g = {t["component"]: (t["position"], t["reference_value"]) for t in seed_centrelines(0.0)}
+        against = "Chantasiriwan's analytic Stokes solution"
+    else:
+        return []
+    out = []
+    for t in seed_centrelines(re):
+        s, val = g[t["component"]]
+        d = np.abs(t["reference_value"] - local_cubic(s, val, t["position"]))
+        out.append({"table": t["table"], "component": t["component"],
+                    "reference": t["reference"], "against": against, "mean": float(d.mean()),
+                    "max": float(d.max())})
+    return out
+
+
+def load_report(path: str) -> dict:
+    """``report.json`` back into the dict ``report`` returns (float Re keys)."""
+    with open(path) as fh:
+        rep = json.load(fh)
+    for key in ("cases", "vortex", "deviation", "reference_check"):
+        rep[key] = {float(k): v for k, v in rep.get(key, {}).items()}
+    for per in rep["cases"].values():
+        for c in per.values():
+            for name in ("tables", "tables_other_sampling"):
+                c[name] = {int(k): v for k, v in c.get(name, {}).items()}
+    for dts in rep["deviation"].values():
+        for d in dts:
+            for k in ("position", "reference_value"):
+                d[k] = np.asarray(d[k])
+            for k in ("values", "deviation"):
+                d[k] = {lab: np.asarray(v) for lab, v in d[k].items()}
+    return rep
+
+
+def rewrite_report(out: str) -> dict:
+    """Re-render ``out/report.md`` and its figures from ``out/report.json`` (no runs);
+    the reference checks are recomputed."""
+    from .report_write import write_report
+
+    rep = load_report(os.path.join(out, "report.json"))
+    rep["reference_check"] = {float(re): reference_check(float(re)) for re in rep["res"]}
+    rep["deviation_slips"] = THESIS_DEVIATION_SLIPS
+    write_report(out, rep)
+    return rep
+
+
+def summary_rows(re: float, cases: dict, vt: dict, dts: list) -> list[dict]:
+    """Summary rows at ``re``: the published thesis and each scheme."""
+    rows = []
+    for lab in ["thesis (published)"] + [f"sph_jax {s}" for s in cases]:
+        c = cases.get(lab.removeprefix("sph_jax "))
+        dev = [d["deviation"][lab] for d in dts]
+        rows.append({
+            "re": re, "label": lab,
+            "vortex_centre": next([x, y] for k, x, y in vt["own"] if k == lab),
+            "vortex_pct_x": vt["mean"][lab][0], "vortex_pct_y": vt["mean"][lab][1],
+            "dev_mean": float(np.mean(np.concatenate(dev))) if dev else None,
+            "dev_max": float(np.max(np.concatenate(dev))) if dev else None,
+            "dev_mean_tables": {d["table"]: d["mean"][lab] for d in dts},
+            "particles": c["n_particles"] if c else 1600, "steps": c["n_steps"] if c else None,
+            "wall_s": c["wall_s"] if c else None, "message": c["message"] if c else "",
+            "failed": c["failed"] if c else False})
+    return rows
+
+
+def report(out: str, *, res=None, schemes=SCHEMES, quick: bool = False, sampling: str = "sph",
+           nx: dict | None = None, progress: bool = False) -> dict:
+    """Run every case and write ``out/report.md``, ``out/report.json`` and the figures.
+
+    ``res`` defaults to the thesis's nine (``QUICK_RES`` with ``quick``); ``nx``: scheme ->
+    particles per side (default 40 thesis, 50 modern; 12 with ``quick``). Returns the report
+    dict (``cases``, ``vortex``, ``deviation``, ``summary``, ``wall_s``).
+    """
+    from .report_write import write_report
+
+    if sampling not in ("sph", "strip"):
+        raise ValueError(f"sampling must be 'sph' or 'strip', got sampling={sampling!r}")
+    res = tuple(QUICK_RES if quick else REPORT_RES) if res is None else tuple(res)
+    for re in res:
+        if float(re) not in SEED_RES:
+            raise ValueError(f"re={re!r} has no thesis table; valid values are {list(SEED_RES)}")
+    nx = nx or {}
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    cases, vortex, deviation, summary = {}, {}, {}, []
+    for re in res:
+        per = {}
+        for s in schemes:
+            st = run_settings(float(re), s, nx=nx.get(s), quick=quick)
+            c = run_case(st, sampling=sampling, progress=progress)
+            print(f"Re = {re:g} {s:>6}: nx {c['nx']}, {c['n_steps']} steps, {c['wall_s']:.0f} s, "
+                  f"centre ({c['vortex_centre'][0]:.4f}, {c['vortex_centre'][1]:.4f}); "
+                  f"{c['message']}", flush=True)
+            per[s] = c
+        cases[float(re)] = per
+        vortex[float(re)] = vortex_table(float(re), per)
+        deviation[float(re)] = [deviation_table(t, per) for t in seed_centrelines(float(re))]
+        summary += summary_rows(float(re), per, vortex[float(re)], deviation[float(re)])
+    rep = {"res": list(res), "schemes": list(schemes), "quick": quick, "sampling": sampling,
+           "cases": cases, "vortex": vortex, "deviation": deviation, "summary": summary,
+           "reference_check": {float(re): reference_check(float(re)) for re in res},
+           "deviation_slips": THESIS_DEVIATION_SLIPS,
+           "wall_s": time.perf_counter() - t0}
+    write_report(out, rep)
+    with open(os.path.join(out, "report.json"), "w") as fh:
+        json.dump(rep, fh, indent=1, default=_jsonable)
+    return rep
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o))
