@@ -13,6 +13,8 @@ jnp function of the state and ``params.h``: differentiable.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -78,11 +80,11 @@ def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
     xp = np.asarray(x_points) * length
     pu = np.stack([np.full_like(yp, 0.5 * length), yp], 1)
     pv = np.stack([xp, np.full_like(xp, 0.5 * length)], 1)
-    f = jax.jit(lambda s, p: sample_velocity(scene, s, params, p))
+    f = _sampler(scene)
     pts = jnp.asarray(np.concatenate([pu, pv]))
     acc = np.zeros((len(pts), 2))
     for s in states:
-        acc += np.asarray(f(s, pts))
+        acc += np.asarray(f(s, params, pts))
     acc /= len(states)
     return acc[: len(yp), 0], acc[len(yp):, 1]
 
@@ -138,11 +140,11 @@ def velocity_grid(scene, states, params, n_grid=101, *, length=1.0):
     g = np.linspace(0.0, length, n_grid)
     xx, yy = np.meshgrid(g, g, indexing="ij")
     pts = jnp.asarray(np.stack([xx.ravel(), yy.ravel()], 1))
-    f = jax.jit(lambda s, p: sample_velocity(scene, s, params, p))
+    f = _sampler(scene)
     acc = np.zeros((len(pts), 2))
     for s in states:
         for k in range(0, len(pts), 4096):
-            acc[k:k + 4096] += np.asarray(f(s, pts[k:k + 4096]))
+            acc[k:k + 4096] += np.asarray(f(s, params, pts[k:k + 4096]))
     acc /= len(states)
     return g, acc[:, 0].reshape(xx.shape), acc[:, 1].reshape(xx.shape)
 
@@ -194,18 +196,33 @@ def stagnation_point(scene, states, params, guess, *, iters=12):
     """
     states = states if isinstance(states, (list, tuple)) else [states]
     stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states)
-
-    def mean_v(p):
-        f = jax.vmap(lambda s: sample_velocity(scene, s, params, p[None])[0])
-        return jnp.mean(f(stacked), axis=0)
-
-    newton = jax.jit(lambda p: p - jnp.linalg.solve(jax.jacfwd(mean_v)(p), mean_v(p)))
+    newton = _newton_step(scene)
     g0 = jnp.asarray(guess, states[0].x.dtype)
     p = g0
     for _ in range(iters):
-        p = newton(p)
+        p = newton(stacked, params, p)
     ok = bool(jnp.all(jnp.isfinite(p))) and float(jnp.linalg.norm(p - g0)) < 2 * float(params.h)
     return np.asarray(p) if ok else np.asarray(g0)
+
+
+@functools.lru_cache(maxsize=32)
+def _sampler(scene: Scene):
+    """``sample_velocity`` jitted once per scene (static) for ``(state, params, points)``."""
+    return jax.jit(lambda s, prm, pts: sample_velocity(scene, s, prm, pts))
+
+
+@functools.lru_cache(maxsize=32)
+def _newton_step(scene: Scene):
+    """One Newton step towards the zero of the frame-averaged velocity, jitted per scene."""
+    def mean_v(stacked, prm, p):
+        f = jax.vmap(lambda s: sample_velocity(scene, s, prm, p[None])[0])
+        return jnp.mean(f(stacked), axis=0)
+
+    def step(stacked, prm, p):
+        jac = jax.jacfwd(lambda q: mean_v(stacked, prm, q))(p)
+        return p - jnp.linalg.solve(jac, mean_v(stacked, prm, p))
+
+    return jax.jit(step)
 
 
 def profile_errors(ref, own):

@@ -75,14 +75,9 @@ def test_strip_profile_recovers_a_polynomial_profile():
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+    # float64, as `sph-jax report` runs (conftest.py enables it for the whole suite)
     out = str(tmp_path_factory.mktemp("report"))
-    try:
-        yield out, rp.report(out, quick=True)
-    finally:
-        jax.config.update("jax_enable_x64", False)
+    return out, rp.report(out, quick=True)
 
 
 def test_quick_report_writes_every_table_and_figure(quick_report):

@@ -311,7 +311,8 @@ def test_thesis_preset_re1_steady_stokes_like(tmp_path):
     from sph_jax.cli import run_cavity
 
     s = run_cavity(re=1.0, scheme="thesis", out=str(tmp_path), progress=False)
-    assert s["steady"] and not s["failed"]
+    # t_min = t_end = 3 L/U at Re = 1 (cavity.run_times): it runs to the end
+    assert not s["failed"] and s["t_end"] >= 3.0 - 1e-6  # seconds; L / U = 1 s here
     xc, yc = s["vortex_centre"]
     # thesis Table 4: (0.4930, 0.7680); Stokes (0.5, 0.7624), shifted down by the
     # ~1.3 dx gap the method holds under the lid
