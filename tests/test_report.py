@@ -2,6 +2,8 @@
 
 import os
 import re as regex
+import subprocess
+import sys
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -75,9 +77,13 @@ def test_strip_profile_recovers_a_polynomial_profile():
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
-    # float64, as `sph-jax report` runs (conftest.py enables it for the whole suite)
+    # `sph-jax report --quick` end to end, in its own process: its ~50 compilations stay out
+    # of the test process (an XLA compile there crashed once the suite had accumulated them)
     out = str(tmp_path_factory.mktemp("report"))
-    return out, rp.report(out, quick=True)
+    p = subprocess.run([sys.executable, "-m", "sph_jax.cli", "report", "--quick", "--out", out],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    return out, rp.load_report(os.path.join(out, "report.json"))
 
 
 def test_quick_report_writes_every_table_and_figure(quick_report):
