@@ -30,8 +30,10 @@ CHILD = r"""
 import json, sys, time
 import jax, sph_jax
 from sph_jax.cases import cavity
+from sph_jax.runner import fit_capacity
 nx, opts = int(sys.argv[1]), json.loads(sys.argv[2])
 scene, state, params = cavity.setup(re=100.0, nx=nx, **opts)
+scene = fit_capacity(scene, state, [params], 3000)  # without a skin the list is tighter
 state, _ = sph_jax.simulate(scene, state, params, 1000)
 best = 1e9
 for _ in range(2):
