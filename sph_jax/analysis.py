@@ -130,7 +130,9 @@ def sample_centreline(scene, states, params, positions, *, component, method="sp
                              length=length, **strip)[0]
     if method != "sph":
         raise ValueError(f"method must be 'sph' or 'strip', got method={method!r}")
-    u, v = centrelines(scene, states, params, positions, positions, length=length)
+    none = np.zeros(0)  # only the requested line: the other one is not sampled at all
+    u, v = centrelines(scene, states, params, *((positions, none) if component == "u"
+                                                else (none, positions)), length=length)
     return u if component == "u" else v
 
 
