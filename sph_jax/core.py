@@ -88,6 +88,11 @@ class Scene:
         particle has moved more than ``skin / 2`` since the last build.
       neighbour_capacity: neighbours stored per particle (static buffer size).
       cell_capacity: particles stored per grid cell.
+      sort_by_cell: at every neighbour-list rebuild, reorder the fluid particles by
+        grid cell (row-major) so that neighbours sit close in memory (walls never
+        move and keep their order). Particle identity then changes with time:
+        ``State`` rows are not the same particle from frame to frame. Off by
+        default: on 2 CPU cores it gave no gain up to nx = 200 (neighbours.py note).
       density: "summation" (Adami 2013 eq. 7; thesis 4.8), "continuity"
         (Monaghan 1992 eq. 3.1; thesis 5.12) or "normalised" (Randles & Libersky
         1996; thesis 4.14, CSPM 3.68 applied to the density). NOTE: as in Liu &
@@ -151,6 +156,7 @@ class Scene:
     skin: float = 0.0
     neighbour_capacity: int = 32
     cell_capacity: int = 16
+    sort_by_cell: bool = False
     density: str = "summation"
     pressure_form: str = "adami"
     viscosity: str = "morris"

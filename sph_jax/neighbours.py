@@ -17,6 +17,36 @@ its walls only need fluid neighbours (pressure / velocity extrapolation, Adami
 et al. 2012 eqs. 22-28). The thesis's virtual walls (``wall_model="virtual"``)
 sum their density and strain rate over walls too, so they keep wall-wall pairs.
 
+PROFILE (``examples/profile_step.py`` and ``examples/speed_ablation.py``, cavity Re = 100,
+float32, 2 CPU cores, jaxlib 0.10; ms per call):
+
+  ============  =====  ======  ======  ========================  ==================
+  nx (N)        step   rates   build   rebuilds / 1000 steps     list per step
+  ============  =====  ======  ======  ========================  ==================
+  50 (3136)     2.2    1.8     5.2     124                       0.66 (30 % of step)
+  100 (11236)   7.7    6.6     27      125                       3.4 (45 %)
+  ============  =====  ======  ======  ========================  ==================
+
+* The Verlet skin (0.3 dx) is worth 2.7x: a build costs 2.5-4 force evaluations and
+  runs on one step in eight; without it (``skin = 0``) the cavity runs at 160 / 50
+  steps/s (nx = 50 / 100) instead of about 440 / 125.
+* Inside ``build`` the distance test is the small part (1.6 / 6.9 ms); the compaction
+  (row cumsum and scatter into ``(N, K)``) is the rest. Tried and not kept (same
+  lists, ms at nx = 50 / 100): a per-row ``searchsorted`` gather 5.4 / 22 (against
+  4.4 / 28), a binary search by ``take_along_axis`` 5.8 / 34, ``lax.top_k`` 40 / 150,
+  an associative-scan or per-cell cumsum, no faster.
+* Wall-wall pairs cost nothing here: the block is dense, ``K`` is set by the fullest
+  fluid row, so keeping them (``Scene.wall_wall_pairs``) changes no shape; they are
+  dropped because the wall rows would otherwise sum over them.
+* Memory order does not matter on this CPU: a fluid randomly permuted at the start runs
+  as fast as the lattice order (443 / 122 against 437 / 123 steps/s with
+  ``Scene.sort_by_cell``; 26.2 steps/s either way at nx = 200, N = 43k), since the
+  gathers' working set stays in cache. ``sort_by_cell`` is therefore off by default;
+  it is there for larger N and for accelerators, where it has not been measured.
+* The displacement check, drift and status checks are 0.02, 0.08 and 0.05 ms.
+* The first ``simulate`` call after compilation ran at half speed (4.9 against 2.2 ms
+  per step at nx = 50): time the second call.
+
 NOTE: the topology (which pairs interact) is not differentiable; positions are
 passed through ``lax.stop_gradient`` before the search. Distances used by the
 physics are recomputed from the traced positions, so gradients flow through them.
@@ -35,8 +65,8 @@ from jax import Array
 
 from .core import Scene, Status
 
-__all__ = ["NeighbourList", "allocate", "build", "update", "needs_rebuild", "brute_force_pairs",
-           "displacement"]
+__all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "needs_rebuild",
+           "cell_order", "permute_rows", "brute_force_pairs", "displacement"]
 
 
 class NeighbourList(eqx.Module):
@@ -75,6 +105,11 @@ def _cell_coords(scene: Scene, x: Array) -> Array:
     return jnp.where(per, jnp.mod(c, shape), jnp.clip(c, 0, shape - 1))
 
 
+def _strides(scene: Scene) -> np.ndarray:
+    shape = np.asarray(scene.grid_shape)
+    return np.cumprod((1,) + tuple(shape[::-1][:-1]))[::-1].astype(np.int32)
+
+
 def _candidates(scene: Scene, x: Array):
     """Candidate neighbours from the 3^dim surrounding cells. ``(N, 3^dim * C)``."""
     n = x.shape[0]
@@ -82,7 +117,7 @@ def _candidates(scene: Scene, x: Array):
     n_cells = int(np.prod(shape))
     cap = scene.cell_capacity
     c = _cell_coords(scene, x)
-    strides = np.cumprod((1,) + tuple(shape[::-1][:-1]))[::-1].astype(np.int32)
+    strides = _strides(scene)
     flat = (c * strides).sum(-1)
     order = jnp.argsort(flat)
     sorted_cells = flat[order]
@@ -150,6 +185,52 @@ def update(scene: Scene, nl: NeighbourList, x: Array) -> NeighbourList:
         lambda: build(scene, x, nl.n_builds),
         lambda: nl,
     )
+
+
+def cell_order(scene: Scene, x: Array) -> Array:
+    """``(N,)`` int32 permutation: fluid rows by row-major grid cell, walls in place.
+
+    The sort is stable, so particles of one cell keep their relative order.
+    """
+    nf, n = scene.n_fluid, x.shape[0]
+    flat = (_cell_coords(scene, jax.lax.stop_gradient(x[:nf])) * _strides(scene)).sum(-1)
+    order = jnp.argsort(flat, stable=True).astype(jnp.int32)
+    return jnp.concatenate([order, jnp.arange(nf, n, dtype=jnp.int32)])
+
+
+def permute_rows(scene: Scene, tree, perm: Array):
+    """Reorder the particle rows of every array leaf of ``tree`` by ``perm``.
+
+    Leaves with a leading axis of ``N`` take ``perm``, leaves of ``N_fluid`` rows
+    (e.g. the continuity scheme's start density) take ``perm[:N_fluid]``; scalars
+    and other leaves are unchanged. A gather, so gradients flow through it.
+    """
+    n, nf = scene.n, scene.n_fluid
+
+    def one(a):
+        if not hasattr(a, "ndim") or a.ndim == 0:
+            return a
+        if a.shape[0] == n:
+            return a[perm]
+        return a[perm[:nf]] if a.shape[0] == nf else a
+
+    return jax.tree_util.tree_map(one, tree)
+
+
+def update_sorted(scene: Scene, nl: NeighbourList, x: Array, trees):
+    """``update`` that also sorts the fluid by cell whenever it rebuilds.
+
+    Returns ``(nl, trees)``; at a rebuild ``x`` and every tree in ``trees`` are
+    reordered with ``cell_order`` (``permute_rows``) and the list is built on the
+    reordered positions, so it indexes the reordered trees. ``trees`` must hold
+    the positions ``x`` the caller will use next (its reordered copy is returned).
+    """
+
+    def rebuild():
+        perm = cell_order(scene, x)
+        return build(scene, x[perm], nl.n_builds), permute_rows(scene, trees, perm)
+
+    return jax.lax.cond(needs_rebuild(scene, nl, x), rebuild, lambda: (nl, trees))
 
 
 def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int = 4,

@@ -194,7 +194,11 @@ def make_step(scene: Scene):
     def step(carry, params: Params):
         state, nl = carry
         mid, rho_half = drift(scene, state, params)
-        new_nl = nbl.update(scene, nl, mid.x)
+        if scene.sort_by_cell:  # reorder the old state too: a failed step falls back to it
+            new_nl, (state, mid, rho_half) = nbl.update_sorted(scene, nl, mid.x,
+                                                               (state, mid, rho_half))
+        else:
+            new_nl = nbl.update(scene, nl, mid.x)
         return complete(scene, state, mid, new_nl, params, rho_half), new_nl
 
     # NOTE: jitted so that eager use (e.g. jax.vmap(step) outside jit) runs as one

@@ -1,3 +1,4 @@
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -104,3 +105,70 @@ def test_runner_reallocates_on_overflow_and_gives_the_same_result():
     assert (res.scene.neighbour_capacity, res.scene.cell_capacity) != (
         tight.neighbour_capacity, tight.cell_capacity)
     np.testing.assert_allclose(res.state.x, ref.state.x, atol=1e-12)
+
+
+def _match_rows(a, b):
+    """Index ``m`` with ``b[m]`` nearest to ``a`` row by row, and the largest distance."""
+    d = np.linalg.norm(a[:, None, :] - b[None], axis=-1)
+    m = np.argmin(d, axis=1)
+    return m, float(d[np.arange(len(a)), m].max())
+
+
+def test_cell_order_sorts_fluid_by_cell_and_keeps_walls():
+    scene, state, _ = sph_jax.cases.cavity.setup(re=100.0, nx=12)
+    rng = np.random.default_rng(4)
+    nf = scene.n_fluid
+    perm0 = np.concatenate([rng.permutation(nf), np.arange(nf, scene.n)])
+    shuffled = nbl.permute_rows(scene, state, jnp.asarray(perm0))
+    perm = np.asarray(nbl.cell_order(scene, shuffled.x))
+    assert sorted(perm.tolist()) == list(range(scene.n))
+    assert np.array_equal(perm[nf:], np.arange(nf, scene.n))
+    x = np.asarray(shuffled.x)[perm[:nf]]
+    width = (np.subtract(scene.box_hi, scene.box_lo)) / np.asarray(scene.grid_shape)
+    c = np.floor((x - np.asarray(scene.box_lo)) / width).astype(int)
+    flat = c[:, 0] * scene.grid_shape[1] + c[:, 1]
+    assert np.all(np.diff(flat) >= 0) and not np.all(np.diff(np.asarray(perm0[:nf])) > 0)
+    # the list built on the sorted positions is the brute-force one
+    xs = np.asarray(shuffled.x)[perm]
+    assert _pairs(nbl.build(scene, jnp.asarray(xs)), scene.n) == nbl.brute_force_pairs(scene, xs)
+
+
+def test_sort_by_cell_changes_order_not_physics():
+    scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    scene = sph_jax.runner.fit_capacity(scene, state, [params], 400)
+    ref, _ = sph_jax.simulate(scene, state, params, 400)
+    srt, _ = sph_jax.simulate(scene.replace(sort_by_cell=True), state, params, 400)
+    assert int(ref.status) == 0 and int(srt.status) == 0
+    # rows were reordered (the lattice start is sorted already; the flow mixes it) ...
+    assert not np.allclose(np.asarray(srt.x), np.asarray(ref.x))
+    assert np.array_equal(np.asarray(srt.kind), np.asarray(ref.kind))
+    # ... but the particles are the same ones (summation order: round-off only)
+    nf = scene.n_fluid
+    m, dist = _match_rows(np.asarray(ref.x[:nf]), np.asarray(srt.x[:nf]))
+    assert len(set(m.tolist())) == nf and dist < 1e-9
+    np.testing.assert_allclose(np.asarray(srt.v[:nf])[m], ref.v[:nf], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(srt.rho[:nf])[m], ref.rho[:nf], rtol=1e-10)
+
+
+def test_sort_by_cell_in_a_vmapped_sweep_and_under_grad():
+    from sph_jax.sweeps import stack_params, sweep
+
+    scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=8)
+    members = [params, sph_jax.cases.cavity.setup(re=10.0, nx=8)[2]]
+    scene = sph_jax.runner.fit_capacity(scene, state, members, 300)
+    s_on = scene.replace(sort_by_cell=True)
+    out, _ = sweep(s_on, state, stack_params(members), 300, mode="vmap")
+    for k, p in enumerate(members):
+        ref, _ = sph_jax.simulate(scene, state, p, 300)
+        m, dist = _match_rows(np.asarray(ref.x[:scene.n_fluid]),
+                              np.asarray(out.x[k][:scene.n_fluid]))
+        assert dist < 1e-9 and int(out.status[k]) == 0
+
+    def energy(c0, sc):
+        p = eqx.tree_at(lambda q: q.c0, params, c0)
+        return sph_jax.kinetic_energy(sc, sph_jax.simulate(sc, state, p, 300)[0])
+
+    g_ref = jax.grad(energy)(params.c0, scene)
+    g_srt = jax.grad(energy)(params.c0, s_on)
+    assert np.isfinite(float(g_ref)) and abs(float(g_ref)) > 0
+    np.testing.assert_allclose(float(g_srt), float(g_ref), rtol=1e-6)
