@@ -17,6 +17,8 @@ scene options take effect from the start:
 * ``sort_by_cell``: ``Scene.sort_by_cell=True``, the fluid reordered by cell at each rebuild.
 * ``shuffled``: the fluid rows randomly permuted at the start, the worst memory order
   (what a long, mixed run would reach without sorting).
+* ``host_loop``: the jitted step called from Python once per step (Verlet list kept), with
+  the status read back each step: a per-step host round trip instead of one ``lax.scan``.
 
 Computing accelerations only for fluid rows is structural (wall rows only get the wall
 extrapolation) and has no switch. The per-commit history is ``examples/speed_history.py``.
@@ -32,7 +34,8 @@ CONFIGS = {"default": ({}, {}), "no_verlet_skin": ({"skin_factor": 0.0, "_fit": 
            "ynn_fusions": ({}, {"SPH_JAX_KEEP_XLA_FLAGS": "1"}),
            "wall_wall_pairs": ({"_wall_wall_pairs": True}, {}),
            "sort_by_cell": ({"sort_by_cell": True}, {}),
-           "shuffled": ({"_shuffle": True}, {})}
+           "shuffled": ({"_shuffle": True}, {}),
+           "host_loop": ({"_host_loop": True}, {})}
 
 # the timed part, shared with speed_history.py (whose children run earlier commits' code, so
 # it uses only cavity.setup and simulate): 1000 spin-up steps, best of two 1000-step runs
@@ -56,6 +59,7 @@ from sph_jax.runner import fit_capacity
 import numpy as np
 nx, opts = int(sys.argv[1]), json.loads(sys.argv[2])
 shuffle, fit = opts.pop("_shuffle", False), opts.pop("_fit", False)
+host_loop = opts.pop("_host_loop", False)
 if opts.pop("_wall_wall_pairs", False):
     sph_jax.Scene.wall_wall_pairs = property(lambda self: True)
 scene, state, params = cavity.setup(re=100.0, nx=nx, **opts)
@@ -65,6 +69,17 @@ if shuffle:
     state = sph_jax.neighbours.permute_rows(scene, state, perm)
 if fit:  # without a skin the list is tighter: size it for the whole timed run
     scene = fit_capacity(scene, state, [params], 3000)
+if host_loop:  # the jitted step called from Python, Verlet list kept, status read each step
+    step, init = sph_jax.make_step(scene), jax.jit(sph_jax.runner.initialise, static_argnums=0)
+
+    def host_loop(scene, state, params, n):
+        carry = init(scene, state, params)
+        for _ in range(n):
+            carry = step(carry, params)
+            if int(carry[0].status):
+                break
+        return carry[0], None
+    sph_jax.simulate = host_loop
 """ + TIMED + r"""print(json.dumps({"nx": nx, "n_particles": scene.n, "steps_per_s": 1000 / best,
                   "neighbour_capacity": scene.neighbour_capacity,
                   "particle_steps_per_s": 1000 * scene.n / best}))

@@ -6,7 +6,8 @@ For each commit, ``git worktree add`` checks it out in a temporary folder and a 
 process times it from there (``PYTHONPATH``), with the same protocol as
 ``examples/speed_ablation.py``: ``cavity.setup(re=100, nx)`` with that commit's defaults,
 1000 spin-up steps, best of two timed 1000-step runs, float32. Only the public API every
-commit has (``cavity.setup``, ``simulate``) is used. Run it from the repository.
+commit has (``cavity.setup``, ``simulate``) is used. The commits are looked up in the
+repository that holds this script.
 """
 
 import argparse
@@ -41,7 +42,7 @@ def main():
     ap.add_argument("--nx", type=int, nargs="+", default=[50, 100])
     ap.add_argument("--out", default="speed_history.json")
     a = ap.parse_args()
-    root = _git("rev-parse", "--show-toplevel")
+    root = _git("rev-parse", "--show-toplevel", cwd=pathlib.Path(__file__).resolve().parent)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for commit in a.commits:

@@ -27,22 +27,23 @@ float32, 2 CPU cores, jaxlib 0.10; ms per call):
   100 (11236)   7.7    6.6     27      125                       3.4 (45 %)
   ============  =====  ======  ======  ========================  ==================
 
-* The Verlet skin (0.3 dx) is worth 2.7x: a build costs 2.5-4 force evaluations and
-  runs on one step in eight; without it (``skin = 0``) the cavity runs at 160 / 50
-  steps/s (nx = 50 / 100) instead of about 440 / 125.
+* The Verlet skin (0.3 dx) is worth 2.7-2.8x: a build costs 2.5-4 force evaluations
+  and runs on one step in eight; without it (``skin = 0``) the cavity runs at 166 / 50
+  steps/s (nx = 50 / 100) instead of 468 / 133 (``speed_ablation.py --repeat 2``).
 * Inside ``build`` the distance test is the small part (1.6 / 6.9 ms); the compaction
   (row cumsum and scatter into ``(N, K)``) is the rest. Tried and not kept (same
   lists, ms at nx = 50 / 100): a per-row ``searchsorted`` gather 5.4 / 22 (against
   4.4 / 28), a binary search by ``take_along_axis`` 5.8 / 34, ``lax.top_k`` 40 / 150,
   an associative-scan or per-cell cumsum, no faster.
-* Wall-wall pairs cost nothing here: the block is dense, ``K`` is set by the fullest
-  fluid row, so keeping them (``Scene.wall_wall_pairs``) changes no shape; they are
-  dropped because the wall rows would otherwise sum over them.
+* Wall-wall pairs cost nothing here: the block is dense and ``K`` is set by the fullest
+  fluid row, so keeping them changes no shape (471 / 131 steps/s with them): dropping
+  them only empties slots of the wall rows (which mask to fluid neighbours anyway).
 * Memory order does not matter on this CPU: a fluid randomly permuted at the start runs
-  as fast as the lattice order (443 / 122 against 437 / 123 steps/s with
-  ``Scene.sort_by_cell``; 26.2 steps/s either way at nx = 200, N = 43k), since the
-  gathers' working set stays in cache. ``sort_by_cell`` is therefore off by default;
-  it is there for larger N and for accelerators, where it has not been measured.
+  as fast as the lattice order (485 / 124 steps/s; 26.2 steps/s either way at nx = 200,
+  N = 43k), since the gathers' working set stays in cache. ``Scene.sort_by_cell``
+  costs more than it saves (405 / 127 steps/s: the reordering branch carries the whole
+  state through a ``lax.cond``), so it is off by default; it is there for larger N and
+  for accelerators, where it has not been measured.
 * The displacement check, drift and status checks are 0.02, 0.08 and 0.05 ms.
 * The first ``simulate`` call after compilation ran at half speed (4.9 against 2.2 ms
   per step at nx = 50): time the second call.
