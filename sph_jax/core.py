@@ -92,7 +92,8 @@ class Scene:
         grid cell (row-major) so that neighbours sit close in memory (walls never
         move and keep their order). Particle identity then changes with time:
         ``State`` rows are not the same particle from frame to frame. Off by
-        default: on 2 CPU cores it gave no gain up to nx = 200 (neighbours.py note).
+        default: on 2 CPU cores memory order made no difference up to nx = 200 and
+        the reordering cost 4-14 % (neighbours.py profile note).
       density: "summation" (Adami 2013 eq. 7; thesis 4.8), "continuity"
         (Monaghan 1992 eq. 3.1; thesis 5.12) or "normalised" (Randles & Libersky
         1996; thesis 4.14, CSPM 3.68 applied to the density). NOTE: as in Liu &
@@ -140,8 +141,14 @@ class Scene:
       gamma: Tait exponent (1 is the linear equation of state).
       lid_direction: unit vector of the moving-wall velocity.
       density_bounds: allowed rho/rho0 range; outside it the run is stopped.
-      fluid_lo, fluid_hi: region fluid must stay in on walled axes (default: box);
-        a fluid particle outside it has gone through a wall.
+      fluid_lo, fluid_hi: region fluid must stay in on walled axes (default: box),
+        i.e. the wall surfaces; the initial fluid must lie inside it.
+      escape_margin: how far [m] past ``fluid_lo`` / ``fluid_hi`` a fluid particle
+        must be to count as gone through a wall (``Status.ESCAPED``). The cavity
+        uses half a spacing: past the first row of wall particles. A particle that
+        only grazes the surface comes back (the stress map records the deepest
+        excursion: +0.29 dx at c0 = 3 U, nx = 16), and an escape threshold at the
+        surface itself stopped such runs (stability.py note).
     """
 
     dim: int
@@ -177,6 +184,7 @@ class Scene:
     density_bounds: tuple = (0.5, 2.0)
     fluid_lo: tuple | None = None
     fluid_hi: tuple | None = None
+    escape_margin: float = 0.0
 
     def __post_init__(self):
         if self.viscosity is True or self.viscosity is False:  # old boolean spelling
@@ -202,6 +210,9 @@ class Scene:
         get_kernel(self.kernel)  # raises ValueError on unknown names
         if not self.h_max > 0:
             raise ValueError(f"h_max must be > 0, got h_max={self.h_max!r}")
+        if not self.escape_margin >= 0:
+            raise ValueError(
+                f"escape_margin must be >= 0, got escape_margin={self.escape_margin!r}")
         if self.skin < 0:
             raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
         for name in ("neighbour_capacity", "cell_capacity"):

@@ -96,7 +96,8 @@ def modern_options(run_re: float) -> dict:
     p_b = rho0 c0^2, with the viscous-limited c0 ~ 2 nu / h, only adds error. Measured at
     nx = 30, Re = 0.01: psi_min -0.109 with it, -0.0997 without (Stokes: -0.1000); nx = 50,
     Re = 0.1: x_c 0.482 with it, 0.495 without (Stokes symmetry: 0.5). At Re = 1 it is still
-    needed: without it fluid left through the lid at t = 0.8 L/U (nx = 30).
+    needed: without it fluid crossed the lid surface at t = 0.8 L/U (nx = 30; measured with
+    the escape check at the surface itself, before ``Scene.escape_margin``).
     """
     return {"transport_velocity": False} if run_re < 1 else {}
 

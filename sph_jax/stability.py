@@ -15,6 +15,17 @@ Causes: the run's status bits (non-finite values, density ratio outside
 reallocations) and kinetic-energy growth: above 0.5 M U^2 in the cavity (the
 whole fluid moving at the lid speed), or above 1.1 x its initial value in the
 decaying Taylor-Green vortex.
+
+"Through a wall" is a fluid particle past the wall's first particle row
+(``Scene.escape_margin`` = dx / 2 in the cavity), and every run also records the
+deepest excursion past the wall surface itself (``wall_excursion_dx``, frames
+every 25 steps; negative: the closest approach). With the threshold at the
+surface, 34 of 224 runs (c0 <= 7 U, and c0 = 15 U at dt = 0.1 stable) were
+stopped by a particle that grazed the lid: at c0 = 7 U, nx = 16 a particle
+crossed y = L at t = 1.09 with v_y = 0.68 U and, with the run allowed to go on,
+came back (no particle passed the first row; the run ended stable). With the
+first-row threshold only c0 = 2 U fails; c0 = 3 U reaches +0.29 dx and comes
+back, and the defaults stay 0.08 dx inside the surface.
 """
 
 from __future__ import annotations
@@ -35,7 +46,7 @@ from .cases import cavity, taylor_green
 from .runner import kinetic_energy, run
 from .validation import TimeStepWarning
 
-__all__ = ["StressRun", "stress_runs", "run_one", "stress_test", "DEFAULTS"]
+__all__ = ["StressRun", "stress_runs", "run_one", "stress_test", "wall_excursion", "DEFAULTS"]
 
 # c0_factor None: the case's documented default (the cavity's sound_speed_factor rule, which
 # raises c0 at low Re; 10 for Taylor-Green)
@@ -109,6 +120,18 @@ def _cast(tree, dtype):
         lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, tree)
 
 
+def wall_excursion(scene, frames) -> float:
+    """Deepest excursion of a fluid particle past a wall surface (``Scene.fluid_lo`` /
+    ``fluid_hi``) over ``frames`` [m]; negative: the closest approach. NaN without
+    walls or frames."""
+    closed = ~np.asarray(scene.periodic)
+    if not frames or not closed.any():
+        return float("nan")
+    lo, hi = (np.asarray(b)[closed] for b in scene.fluid_bounds)
+    x = np.stack([np.asarray(f.x[: scene.n_fluid])[:, closed] for f in frames])
+    return float(np.max(np.maximum(lo - x, x - hi)))
+
+
 def run_one(r: StressRun, *, max_steps: int = 20000) -> dict:
     """Run one configuration; returns its row with ``stable``, ``cause``, ``step``."""
     t0 = time.perf_counter()
@@ -121,7 +144,8 @@ def run_one(r: StressRun, *, max_steps: int = 20000) -> dict:
     n_steps = chunk * max(1, min(max_steps // chunk, math.ceil(t_end / float(params.dt) / chunk)))
     with warnings.catch_warnings():  # dt above stable_dt is what the CFL axis is for
         warnings.simplefilter("ignore", TimeStepWarning)
-        res = run(scene, state, params, n_steps=n_steps, chunk_steps=chunk, progress=False)
+        res = run(scene, state, params, n_steps=n_steps, chunk_steps=chunk, progress=False,
+                  save_every=25)
     e0 = float(kinetic_energy(scene, state))
     mass = float(jnp.sum(state.m[: scene.n_fluid]))
     cause, step = None, None
@@ -136,6 +160,7 @@ def run_one(r: StressRun, *, max_steps: int = 20000) -> dict:
             cause = f"kinetic-energy growth: {energies[bad[0]]:.3g} > {bound:.3g}"
             step = int((bad[0] + 1) * chunk)
     return {**dataclasses.asdict(r), "stable": cause is None, "cause": cause, "step": step,
+            "wall_excursion_dx": wall_excursion(scene, res.frames) * r.nx,
             "n_steps": n_steps, "t_end": n_steps * float(params.dt), "dt": float(params.dt),
             "c0_used": float(params.c0),  # U = 1
             "seconds": time.perf_counter() - t0}
@@ -153,9 +178,13 @@ def stress_test(out_dir, *, quick: bool = False, max_steps: int = 20000, log=pri
         log(f"[{k + 1:3d}] {r.case:12s} {r.dtype} nx={r.nx:3d} Re={r.re:<7g} c0/U={c0:<4s} "
             f"cfl={r.cfl:<4g} perturbation={r.perturbation:<4g} dx: "
             + ("stable" if row["stable"] else f"UNSTABLE at step {row['step']}: {row['cause']}")
+            + f", deepest wall excursion {row['wall_excursion_dx']:+.3f} dx"
             + f" ({row['seconds']:.1f} s)")
     summary = {"runs": len(rows), "unstable": sum(not r["stable"] for r in rows),
                "defaults_stable": all(r["stable"] for r in rows if r["axis"] == "default"),
+               "defaults_wall_excursion_dx": max(
+                   (r["wall_excursion_dx"] for r in rows if r["axis"] == "default"
+                    and r["case"] == "cavity"), default=float("nan")),
                "seconds": sum(r["seconds"] for r in rows)}
     (out / "stability.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
     plot_stability(rows, out / "stability.png")

@@ -94,6 +94,7 @@ def check_status(scene: Scene, state: State, params: Params, nl_status):
     dens_bad = jnp.any((ratio < lo_b) | (ratio > hi_b))
     lo, hi = scene.fluid_bounds
     walled = ~np.asarray(scene.periodic)
+    lo, hi = np.subtract(lo, scene.escape_margin), np.add(hi, scene.escape_margin)
     outside = (x < jnp.asarray(lo, x.dtype)) | (x > jnp.asarray(hi, x.dtype))
     escaped = jnp.any(outside & walled)
     # h past the grid's h_max would silently miss neighbours (a traced Params.h under

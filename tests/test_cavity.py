@@ -130,12 +130,17 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
 
 
 def test_low_reynolds_sound_speed_rule_keeps_fluid_inside():
-    # with c0 = 10 U this run lost a particle through the lid at step 97
+    # with c0 = 10 U a particle crosses the lid surface by step 97 (+0.08 dx by step 300,
+    # +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin)
+    from sph_jax.stability import wall_excursion
+
     assert cavity.sound_speed_factor(10.0, 40) == pytest.approx(20.0)
     assert cavity.sound_speed_factor(100.0, 50) == 10.0
-    scene, state, params = cavity.setup(re=10.0, nx=40)
-    res = sph_jax.run(scene, state, params, n_steps=300, chunk_steps=300, progress=False)
-    assert not res.failed, res.message
-    bad = cavity.setup(re=10.0, nx=40, c0_factor=10.0)
-    res = sph_jax.run(*bad, n_steps=300, chunk_steps=300, progress=False)
-    assert res.failed and "wall" in res.message
+    for c0, inside in ((None, True), (10.0, False)):
+        scene, state, params = cavity.setup(re=10.0, nx=40,
+                                            **({} if c0 is None else {"c0_factor": c0}))
+        res = sph_jax.run(scene, state, params, n_steps=300, chunk_steps=300, save_every=5,
+                          progress=False)
+        assert not res.failed, res.message
+        depth = wall_excursion(scene, res.frames) * 40  # past the wall surface, in dx
+        assert (depth < -0.1) if inside else (depth > 0.02), (c0, depth)

@@ -42,3 +42,24 @@ def test_float32_h_of_an_unrepresentable_dx_passes_the_h_max_check():
 
     assert float(cast(params).h) > float(np.float64(1 / 30))
     check_inputs(scene, cast(state), cast(params))
+
+
+def test_through_a_wall_means_past_its_first_particle_row():
+    import equinox as eqx
+
+    from sph_jax import Status
+    from sph_jax.step import check_status
+
+    for scheme, margin in (("modern", 0.5), ("thesis", 0.0)):
+        scene, state, params = cavity.setup(re=100.0, nx=10, scheme=scheme)
+        length = float(scene.fluid_hi[1])  # the thesis's cavity is in SI units
+        dx = length / 10
+        k = int(np.argmax(np.asarray(state.x[: scene.n_fluid, 1])))  # a top-row particle
+        for depth in (0.3, 0.6):  # past the lid surface y = L, in dx
+            moved = eqx.tree_at(lambda s: s.x, state, state.x.at[k, 1].set(length + depth * dx))
+            bits = int(check_status(scene, moved, params, jnp.zeros((), jnp.int32)))
+            assert bool(bits & Status.ESCAPED) == (depth > margin), (scheme, depth)
+            frames = [state, moved]
+            np.testing.assert_allclose(stability.wall_excursion(scene, frames), depth * dx,
+                                       rtol=1e-6)
+    assert stability.wall_excursion(scene, [state]) < 0  # the lattice sits inside

@@ -44,9 +44,10 @@ def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: flo
     * c0_min = 10: Mach 0.1, density variation ~1 % (Monaghan 1994).
     * sqrt(nu U / (h delta)): Morris, Fox & Zhu 1997's viscous condition
       c0^2 >~ nu U / (L delta), with the kernel scale h in place of L: the shear
-      at the lid corners varies over h. With c0 = 10 U fluid went through the
-      walls at Re = 10 (nx = 40) and Re = 1 (nx = 12, 40); with this rule it
-      did not (nx = 30, 40, 50).
+      at the lid corners varies over h. With c0 = 10 U fluid crossed the wall
+      surface at Re = 10 (nx = 40: +0.15 dx by step 3000) and Re = 1 (nx = 12,
+      40); with this rule it did not (nx = 30, 40, 50; at Re = 10 it stays
+      0.23 dx inside).
     * 2 nu / h: at low Re the time step is viscous-limited (0.125 h^2 / nu);
       raising c0 until the acoustic limit 0.25 h / c0 meets it costs nothing.
     Nondimensional: nu / (U L) = 1 / Re, h / L = h_factor / nx.
@@ -158,6 +159,7 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         viscosity=True, transport_velocity=transport_velocity, body_force=False,
         wall_model="adami", gamma=gamma, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
+        escape_margin=0.5 * dx,  # through the wall: past its first particle row
     )
     scene = nbl.allocate(_override(scene, scene_options), x)
     params = Params(
@@ -247,7 +249,7 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
         pressure_form="monaghan", viscosity="strain_rate", eos="artificial",
         integrator="leapfrog", transport_velocity=False, wall_model="virtual",
         wall_repulsion=True, xsph=xsph, lid_direction=(1.0, 0.0),
-        fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
+        fluid_lo=(0.0, 0.0), fluid_hi=(length, length),  # virtual particles on the surface
     )
     scene = nbl.allocate(_override(scene, scene_options), x)
     params = Params(
