@@ -84,20 +84,29 @@ def _batched_step(scene: Scene):
 
         def rebuild():  # member by member, building only the lists that need it
             def one(args):
+                nl, x, n = args
+                return jax.lax.cond(n, lambda: nbl.build(scene, x, nl.n_builds), lambda: nl)
+
+            return jax.lax.map(one, (nls, mids.x, need))
+
+        def rebuild_sorted():  # the same, and each rebuilt member's fluid sorted by cell
+            def one(args):
                 nl, trees, n = args
-                if scene.sort_by_cell:  # needs_rebuild is n here: the list went past its skin
-                    def sort():
-                        perm = nbl.cell_order(scene, trees[1].x)
-                        trees_s = nbl.permute_rows(scene, trees, perm)
-                        return nbl.build(scene, trees_s[1].x, nl.n_builds), trees_s
-                    return jax.lax.cond(n, sort, lambda: (nl, trees))
-                return jax.lax.cond(n, lambda: nbl.build(scene, trees[1].x, nl.n_builds),
-                                    lambda: nl), trees
+
+                def sort():
+                    perm = nbl.cell_order(scene, trees[1].x)
+                    trees_s = nbl.permute_rows(scene, trees, perm)
+                    return nbl.build(scene, trees_s[1].x, nl.n_builds), trees_s
+
+                return jax.lax.cond(n, sort, lambda: (nl, trees))
 
             return jax.lax.map(one, (nls, (states, mids, rho_half), need))
 
-        nls, (states, mids, rho_half) = jax.lax.cond(
-            jnp.any(need), rebuild, lambda: (nls, (states, mids, rho_half)))
+        if scene.sort_by_cell:  # the old states too: a failed step falls back to them
+            nls, (states, mids, rho_half) = jax.lax.cond(
+                jnp.any(need), rebuild_sorted, lambda: (nls, (states, mids, rho_half)))
+        else:
+            nls = jax.lax.cond(jnp.any(need), rebuild, lambda: nls)
         out = v_complete(states, mids, nls, params, rho_half)
         out = jax.tree_util.tree_map(
             lambda a, b: jnp.where(active.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), out, states)
