@@ -66,7 +66,8 @@ from jax import Array
 
 from .core import Scene, Status
 
-__all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "needs_rebuild",
+__all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "build_sorted",
+           "needs_rebuild",
            "cell_order", "permute_rows", "brute_force_pairs", "displacement"]
 
 
@@ -218,20 +219,22 @@ def permute_rows(scene: Scene, tree, perm: Array):
     return jax.tree_util.tree_map(one, tree)
 
 
-def update_sorted(scene: Scene, nl: NeighbourList, x: Array, trees):
-    """``update`` that also sorts the fluid by cell whenever it rebuilds.
+def build_sorted(scene: Scene, nl: NeighbourList, x: Array, trees):
+    """Sort the fluid by cell and build the list on the sorted positions.
 
-    Returns ``(nl, trees)``; at a rebuild ``x`` and every tree in ``trees`` are
-    reordered with ``cell_order`` (``permute_rows``) and the list is built on the
-    reordered positions, so it indexes the reordered trees. ``trees`` must hold
-    the positions ``x`` the caller will use next (its reordered copy is returned).
+    Returns ``(nl, trees)``: ``x`` and every tree in ``trees`` reordered with
+    ``cell_order`` (``permute_rows``), and the list, which indexes the reordered
+    trees. ``trees`` must hold the positions ``x`` the caller will use next.
     """
+    perm = cell_order(scene, x)
+    return build(scene, x[perm], nl.n_builds), permute_rows(scene, trees, perm)
 
-    def rebuild():
-        perm = cell_order(scene, x)
-        return build(scene, x[perm], nl.n_builds), permute_rows(scene, trees, perm)
 
-    return jax.lax.cond(needs_rebuild(scene, nl, x), rebuild, lambda: (nl, trees))
+def update_sorted(scene: Scene, nl: NeighbourList, x: Array, trees):
+    """``update`` that also sorts the fluid by cell whenever it rebuilds
+    (``build_sorted``). Returns ``(nl, trees)``."""
+    return jax.lax.cond(needs_rebuild(scene, nl, x),
+                        lambda: build_sorted(scene, nl, x, trees), lambda: (nl, trees))
 
 
 def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int = 4,

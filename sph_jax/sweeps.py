@@ -92,13 +92,8 @@ def _batched_step(scene: Scene):
         def rebuild_sorted():  # the same, and each rebuilt member's fluid sorted by cell
             def one(args):
                 nl, trees, n = args
-
-                def sort():
-                    perm = nbl.cell_order(scene, trees[1].x)
-                    trees_s = nbl.permute_rows(scene, trees, perm)
-                    return nbl.build(scene, trees_s[1].x, nl.n_builds), trees_s
-
-                return jax.lax.cond(n, sort, lambda: (nl, trees))
+                return jax.lax.cond(n, lambda: nbl.build_sorted(scene, nl, trees[1].x, trees),
+                                    lambda: (nl, trees))
 
             return jax.lax.map(one, (nls, (states, mids, rho_half), need))
 
