@@ -3,12 +3,12 @@
     python examples/benchmark.py [--out bench_out] [--nx 20 30 40 50 60 80]
         [--dtype float32 float64] [--quick]
 
-Writes ``bench.json`` and ``pareto.png``; see ``sph_jax.bench``.
+Writes ``bench.json`` and ``pareto.png``; see ``sph_jax.studies.bench``.
 """
 
 import sys
 
-from sph_jax.bench import main
+from sph_jax.studies.bench import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -41,16 +41,16 @@ import numpy as np  # noqa: E402
 import optax  # noqa: E402
 
 import sph_jax  # noqa: E402
-from sph_jax import calibration as cal  # noqa: E402
-from sph_jax.gradients import checked  # noqa: E402
-from sph_jax.observables import (  # noqa: E402
+from sph_jax.analysis.gradients import checked  # noqa: E402
+from sph_jax.analysis.observables import (  # noqa: E402
     averaged_centreline_error,
     centreline_error,
     centreline_profile,
     centreline_residuals,
     ghia_reference,
 )
-from sph_jax.runner import fit_capacity  # noqa: E402
+from sph_jax.engine.capacity import fit_capacity  # noqa: E402
+from sph_jax.studies import calibration as cal  # noqa: E402
 
 
 def with_values(params, **values):
@@ -202,7 +202,7 @@ def part_c(nx, nu=0.1, t_end=25.0):
     """The switched artificial viscosity's effective viscosity in Poiseuille flow:
     steady centreline speed F L^2 / (8 nu_eff) with alpha = 8 nu / (h c0)."""
     from sph_jax.cases import poiseuille
-    from sph_jax.step import stable_dt
+    from sph_jax.engine.step import stable_dt
 
     scene, state, params = poiseuille.setup(nu=nu, u_max=1.0, nx=nx, viscosity="none",
                                             artificial_viscosity=True)

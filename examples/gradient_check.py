@@ -20,10 +20,10 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sph_jax  # noqa: E402
-from sph_jax import neighbours as nbl  # noqa: E402
+from sph_jax.analysis.gradients import direction, taylor_test  # noqa: E402
+from sph_jax.analysis.observables import centreline_error, ghia_reference  # noqa: E402
 from sph_jax.cases import cavity  # noqa: E402
-from sph_jax.gradients import direction, taylor_test  # noqa: E402
-from sph_jax.observables import centreline_error, ghia_reference  # noqa: E402
+from sph_jax.engine import neighbours as nbl  # noqa: E402
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 

@@ -29,11 +29,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sph_jax  # noqa: E402
-from sph_jax import neighbours as nbl  # noqa: E402
+from sph_jax.analysis.gradients import checked, direction  # noqa: E402
+from sph_jax.analysis.observables import centreline_error, ghia_reference  # noqa: E402
 from sph_jax.cases import cavity  # noqa: E402
-from sph_jax.gradients import checked, direction  # noqa: E402
-from sph_jax.observables import centreline_error, ghia_reference  # noqa: E402
-from sph_jax.runner import fit_capacity  # noqa: E402
+from sph_jax.engine import neighbours as nbl  # noqa: E402
+from sph_jax.engine.capacity import fit_capacity  # noqa: E402
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 EPS = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)

@@ -24,10 +24,10 @@ def main():
     a = ap.parse_args()
     jax.config.update("jax_enable_x64", a.x64)
     import sph_jax
+    from sph_jax.analysis.gradients import checked
+    from sph_jax.analysis.observables import centreline_error, ghia_reference
     from sph_jax.cases import cavity
-    from sph_jax.gradients import checked
-    from sph_jax.observables import centreline_error, ghia_reference
-    from sph_jax.runner import fit_capacity
+    from sph_jax.engine.capacity import fit_capacity
 
     ck = False if a.checkpoint == "none" else a.checkpoint
     scene, state, params = cavity.setup(re=100.0, nx=a.nx)

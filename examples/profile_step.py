@@ -25,10 +25,10 @@ import jax
 import numpy as np
 
 import sph_jax
-from sph_jax import neighbours as nbl
 from sph_jax.cases import cavity
-from sph_jax.rates import evaluate_rates
-from sph_jax.step import check_status, drift
+from sph_jax.engine import neighbours as nbl
+from sph_jax.engine.rates import evaluate_rates
+from sph_jax.engine.step import check_status, drift
 
 
 def _best(fn, *args, calls=200, reps=5):

@@ -55,7 +55,7 @@ CHILD = r"""
 import json, sys, time
 import jax, sph_jax
 from sph_jax.cases import cavity
-from sph_jax.runner import fit_capacity
+from sph_jax.engine.capacity import fit_capacity
 import numpy as np
 nx, opts = int(sys.argv[1]), json.loads(sys.argv[2])
 shuffle, fit = opts.pop("_shuffle", False), opts.pop("_fit", False)
@@ -66,11 +66,12 @@ scene, state, params = cavity.setup(re=100.0, nx=nx, **opts)
 if shuffle:
     nf = scene.n_fluid
     perm = np.concatenate([np.random.default_rng(0).permutation(nf), np.arange(nf, scene.n)])
-    state = sph_jax.neighbours.permute_rows(scene, state, perm)
+    state = sph_jax.engine.neighbours.permute_rows(scene, state, perm)
 if fit:  # without a skin the list is tighter: size it for the whole timed run
     scene = fit_capacity(scene, state, [params], 3000)
 if host_loop:  # the jitted step called from Python, Verlet list kept, status read each step
-    step, init = sph_jax.make_step(scene), jax.jit(sph_jax.runner.initialise, static_argnums=0)
+    step = sph_jax.make_step(scene)
+    init = jax.jit(sph_jax.engine.rollouts.initialise, static_argnums=0)
 
     def host_loop(scene, state, params, n):
         carry = init(scene, state, params)

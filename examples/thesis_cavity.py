@@ -2,7 +2,7 @@
 
     python examples/thesis_cavity.py [--re 1 100] [--nx 40] [--c0-factor C] [--out thesis_out]
 
-Runs ``cavity.setup(re, scheme="thesis")`` to steady state (``sph-jax cavity --scheme thesis``
+Runs the cavity job with ``scheme="thesis"`` to steady state (``sph-jax cavity --scheme thesis``
 per Re) and prints the vortex centre next to every row of the thesis's table for that Re, with
 the thesis's "% difference" |ref - own| / ref x 100.
 """
@@ -10,8 +10,8 @@ the thesis's "% difference" |ref - own| / ref x 100.
 import argparse
 import os
 
-from sph_jax.cli import run_cavity
-from sph_jax.references import seed_vortex_centres
+from sph_jax.analysis.references import seed_vortex_centres
+from sph_jax.jobs import cavity
 
 
 def main():
@@ -23,8 +23,12 @@ def main():
     ap.add_argument("--out", default="thesis_out")
     a = ap.parse_args()
     for re in a.re:
-        s = run_cavity(re=re, nx=a.nx, scheme="thesis", out=os.path.join(a.out, f"re{re:g}"),
-                       progress=False, c0_factor=a.c0_factor)
+        opts = {} if a.c0_factor is None else {"c0_factor": a.c0_factor}
+        s = cavity.run(os.path.join(a.out, f"re{re:g}"), force=True, progress=False, re=re,
+                       nx=a.nx, scheme="thesis", options=opts)
+        if s["status"] not in ("steady", "completed"):
+            print(f"Re = {re:g}: {s['message']}")
+            continue
         xc, yc = s["vortex_centre"]
         rows = seed_vortex_centres(re)
         table = rows[0]["table"] if rows else "-"

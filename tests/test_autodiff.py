@@ -76,14 +76,14 @@ def test_frames_and_checkpoint_agree_with_plain_scan():
 
 def test_grad_and_vmap_of_step_and_relax():
     scene, state, params = taylor_green.setup(re=100.0, nx=12, relax_steps=0)
-    carry = sph_jax.runner.initialise(scene, state, params)
+    carry = sph_jax.engine.rollouts.initialise(scene, state, params)
     step = sph_jax.make_step(scene)
 
     def one_step(p):
         return jnp.sum(step(carry, p)[0].v ** 2)
 
     def relaxed(p):
-        return jnp.sum(sph_jax.runner.relax(scene, state, p, 5).x ** 2)
+        return jnp.sum(sph_jax.relax(scene, state, p, 5).x ** 2)
 
     for f in (one_step, relaxed):
         g = jax.grad(f)(params)

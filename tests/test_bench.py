@@ -2,7 +2,7 @@
 
 import pytest
 
-from sph_jax import bench
+from sph_jax.studies import bench
 
 
 def _row(nx, dtype, t, u):
@@ -30,7 +30,7 @@ def _fake_pysph(tmp_path, run_s="2.5", rc=0):
 
 
 def test_pysph_timings_are_parsed_from_its_log(tmp_path):
-    from sph_jax.bench_pysph import pysph_bench
+    from sph_jax.studies.bench_pysph import pysph_bench
 
     rows = pysph_bench(_fake_pysph(tmp_path), str(tmp_path / "o"), nx=50, tf=1.0,
                        configs=("serial", "openmp+cache"), tf_full=10.0, log=lambda s: None)
@@ -42,7 +42,7 @@ def test_pysph_timings_are_parsed_from_its_log(tmp_path):
 
 
 def test_a_failed_pysph_run_raises(tmp_path):
-    from sph_jax.bench_pysph import pysph_cavity
+    from sph_jax.studies.bench_pysph import pysph_cavity
 
     with pytest.raises(RuntimeError, match="failed"):
         pysph_cavity(_fake_pysph(tmp_path, rc=1), str(tmp_path / "o"))

@@ -8,17 +8,17 @@ import optax
 import pytest
 
 import sph_jax
-from sph_jax import calibration as cal
-from sph_jax.cases import cavity
-from sph_jax.gradients import checked
-from sph_jax.observables import (
+from sph_jax.analysis.gradients import checked
+from sph_jax.analysis.observables import (
     averaged_centreline_error,
     centreline_error,
     centreline_profile,
     centreline_residuals,
     ghia_reference,
 )
-from sph_jax.runner import fit_capacity
+from sph_jax.cases import cavity
+from sph_jax.engine.capacity import fit_capacity
+from sph_jax.studies import calibration as cal
 
 
 def _params(**values):
@@ -80,7 +80,7 @@ def test_fit_capacity_and_checked_catch_a_silent_overflow():
     ``checked`` turns the objective into NaN, and after ``fit_capacity`` the
     same rollout succeeds."""
     scene, state, params = cavity.setup(re=100.0, nx=10)
-    scene = sph_jax.neighbours.allocate(scene.replace(h_max=1.2 * scene.h_max),
+    scene = sph_jax.engine.neighbours.allocate(scene.replace(h_max=1.2 * scene.h_max),
                                         np.asarray(state.x))
     ref = ghia_reference(100)
 

@@ -80,9 +80,9 @@ def test_cli_bad_argument_is_a_clear_error(capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("nx", [50])
 def test_cavity_re100_matches_ghia(nx, tmp_path):
-    from sph_jax.cli import run_cavity
+    from sph_jax.jobs import cavity as job
 
-    s = run_cavity(re=100.0, nx=nx, out=str(tmp_path), progress=False)
+    s = job.run(str(tmp_path), re=100.0, nx=nx, progress=False)
     e = s["errors"]
     assert e["ghia_u_rms"] <= 0.008 and e["ghia_v_rms"] <= 0.010, e
     assert e["vortex_distance"] <= 0.010, e
@@ -101,7 +101,7 @@ def test_physical_units_are_dynamically_similar():
 
 
 def test_reference_data():
-    from sph_jax import references
+    from sph_jax.analysis import references
 
     g = references.ghia(3200)
     y, u = g["u"]
@@ -120,8 +120,8 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
     rc = main(["sweep", "--re", "1", "100", "--nx", "10", "--t-end", "0.2", "--t-min", "0.1",
                "--out", str(out), "--no-progress"])
     assert rc == 0
-    for f in ("sweep.json", "sweep_table.md", "centrelines.png", "summary_re1.json",
-              "summary_re100.json"):
+    for f in ("sweep.json", "sweep_table.md", "centrelines.png", "re1/summary.json",
+              "re100/summary.json", "re100/run.json", "re100/frames/particles.npz"):
         assert (out / f).exists(), f
     s = json.loads((out / "sweep.json").read_text())
     assert [m["re"] for m in s["members"]] == [1.0, 100.0]
@@ -132,7 +132,7 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
 def test_low_reynolds_sound_speed_rule_keeps_fluid_inside():
     # with c0 = 10 U a particle crosses the lid surface by step 97 (+0.08 dx by step 300,
     # +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin)
-    from sph_jax.stability import wall_excursion
+    from sph_jax.studies.stability import wall_excursion
 
     assert cavity.sound_speed_factor(10.0, 40) == pytest.approx(20.0)
     assert cavity.sound_speed_factor(100.0, 50) == 10.0

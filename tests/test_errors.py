@@ -5,7 +5,7 @@ import pytest
 
 import sph_jax
 from sph_jax.cases import cavity, poiseuille, taylor_green
-from sph_jax.core import Scene
+from sph_jax.engine.core import Scene
 
 
 @pytest.mark.parametrize("kw, name", [
@@ -69,7 +69,7 @@ def test_run_blow_up_reports_step_and_cause():
     scene, state, params = cavity.setup(re=100.0, nx=10)
     import equinox as eqx
 
-    from sph_jax.validation import TimeStepWarning
+    from sph_jax.engine.validation import TimeStepWarning
 
     bad = eqx.tree_at(lambda p: p.dt, params, params.dt * 40)  # far above the CFL limit
     with pytest.warns(TimeStepWarning):
@@ -116,7 +116,7 @@ def test_params_under_vmap_are_not_checked_eagerly():
 def test_time_step_above_the_stable_one_warns_with_the_limit():
     import equinox as eqx
 
-    from sph_jax.validation import TimeStepWarning
+    from sph_jax.engine.validation import TimeStepWarning
 
     scene, state, params = _small()
     bad = eqx.tree_at(lambda p: p.dt, params, params.dt * 3)

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import sph_jax
-from sph_jax import neighbours as nbl
 from sph_jax.analysis import analyse_cavity
+from sph_jax.analysis.gradients import checked, direction, taylor_test
+from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_min
 from sph_jax.cases import cavity
-from sph_jax.gradients import checked, direction, taylor_test
-from sph_jax.observables import centreline_error, ghia_reference, psi_min
+from sph_jax.engine import neighbours as nbl
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 
@@ -95,7 +95,7 @@ def test_taylor_2000_steps(problem):
     steps = 4 L/U and the tangents have grown 1e3-1e4 fold)."""
     scene, state, params, ref = problem
     params = eqx.tree_at(lambda p: p.dt, params, 0.25 * params.dt)
-    scene = sph_jax.runner.fit_capacity(scene, state, params, 2000)
+    scene = sph_jax.fit_capacity(scene, state, params, 2000)
     t = direction(params, NAMES, seed=2)
     r = taylor_test(_objective((scene, state, params, ref), 2000), params, t,
                     eps=(1e-3, 1e-4, 1e-5, 1e-6))

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sph_jax.kernels import KERNELS, get_kernel
+from sph_jax.physics.kernels import KERNELS, get_kernel
 
 SURFACE = {1: 2.0, 2: 2.0 * math.pi, 3: 4.0 * math.pi}
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import sph_jax
-from sph_jax import neighbours as nbl
-from sph_jax.core import Scene, Status
-from sph_jax.step import evaluate_rates
+from sph_jax.engine import neighbours as nbl
+from sph_jax.engine.core import Scene, Status
+from sph_jax.engine.step import evaluate_rates
 
 
 def _scene(dim, periodic, n_fluid, n_wall=0, h=0.1):
@@ -135,7 +135,7 @@ def test_cell_order_sorts_fluid_by_cell_and_keeps_walls():
 
 def test_sort_by_cell_changes_order_not_physics():
     scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
-    scene = sph_jax.runner.fit_capacity(scene, state, [params], 400)
+    scene = sph_jax.fit_capacity(scene, state, [params], 400)
     ref, _ = sph_jax.simulate(scene, state, params, 400)
     srt, _ = sph_jax.simulate(scene.replace(sort_by_cell=True), state, params, 400)
     assert int(ref.status) == 0 and int(srt.status) == 0
@@ -151,11 +151,11 @@ def test_sort_by_cell_changes_order_not_physics():
 
 
 def test_sort_by_cell_in_a_vmapped_sweep_and_under_grad():
-    from sph_jax.sweeps import stack_params, sweep
+    from sph_jax.engine.batch import stack_params, sweep
 
     scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=8)
     members = [params, sph_jax.cases.cavity.setup(re=10.0, nx=8)[2]]
-    scene = sph_jax.runner.fit_capacity(scene, state, members, 300)
+    scene = sph_jax.fit_capacity(scene, state, members, 300)
     s_on = scene.replace(sort_by_cell=True)
     out, _ = sweep(s_on, state, stack_params(members), 300, mode="vmap")
     for k, p in enumerate(members):

@@ -10,10 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sph_jax import report as rp
 from sph_jax.analysis import strip_profile
+from sph_jax.analysis.references import seed_centrelines, seed_vortex_centres
 from sph_jax.cases import cavity
-from sph_jax.references import seed_centrelines, seed_vortex_centres
+from sph_jax.studies import report as rp
 
 
 def test_percent_difference_reproduces_the_thesis_table_9():

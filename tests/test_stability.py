@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sph_jax import stability
 from sph_jax.cases import cavity
-from sph_jax.validation import check_inputs
+from sph_jax.engine.validation import check_inputs
+from sph_jax.studies import stability
 
 
 def test_run_list_covers_every_axis_and_the_defaults():
@@ -48,7 +48,7 @@ def test_through_a_wall_means_past_its_first_particle_row():
     import equinox as eqx
 
     from sph_jax import Status
-    from sph_jax.step import check_status
+    from sph_jax.engine.step import check_status
 
     for scheme, margin in (("modern", 0.5), ("thesis", 0.0)):
         scene, state, params = cavity.setup(re=100.0, nx=10, scheme=scheme)

@@ -11,7 +11,8 @@ import pytest
 
 import sph_jax
 from sph_jax.cases import cavity
-from sph_jax.sweeps import batch_params, run_sweep, stack_params, sweep
+from sph_jax.driver import run_sweep
+from sph_jax.engine.batch import batch_params, stack_params, sweep
 
 RES = (0.1, 1.0, 10.0, 100.0)
 N = 40
@@ -74,7 +75,8 @@ import json, sys, jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np, sph_jax
 from sph_jax.cases import cavity
-from sph_jax.sweeps import run_sweep, stack_params
+from sph_jax.driver import run_sweep
+from sph_jax.engine.batch import stack_params
 scene, state, _ = cavity.setup(re=100.0, nx=10)
 members = [cavity.setup(re=re, nx=10)[2] for re in (1.0, 10.0, 100.0)]
 out = {"n_devices": len(jax.devices())}

@@ -8,20 +8,20 @@ import numpy as np
 import pytest
 
 import sph_jax
-from sph_jax import neighbours as nbl
 from sph_jax.cases import cavity
-from sph_jax.corrections import (
+from sph_jax.engine import neighbours as nbl
+from sph_jax.engine.rollouts import initialise
+from sph_jax.engine.step import complete, drift
+from sph_jax.physics.corrections import (
     correct_gradients,
     gradient_correction_matrix,
     shepard_filter,
     wall_repulsion_pair,
 )
-from sph_jax.eos import artificial_density, artificial_pressure
-from sph_jax.kernels import get_kernel
-from sph_jax.runner import initialise
-from sph_jax.step import complete, drift
-from sph_jax.stress import artificial_viscosity_monaghan_pair, strain_rate
-from sph_jax.terms import density_normalised, density_summation, pair_geometry
+from sph_jax.physics.eos import artificial_density, artificial_pressure
+from sph_jax.physics.kernels import get_kernel
+from sph_jax.physics.stress import artificial_viscosity_monaghan_pair, strain_rate
+from sph_jax.physics.terms import density_normalised, density_summation, pair_geometry
 
 NX = 12
 
@@ -308,10 +308,10 @@ def test_poiseuille_with_the_thesis_ingredients():
 
 @pytest.mark.slow
 def test_thesis_preset_re1_steady_stokes_like(tmp_path):
-    from sph_jax.cli import run_cavity
+    from sph_jax.jobs import cavity as job
 
-    s = run_cavity(re=1.0, scheme="thesis", out=str(tmp_path), progress=False)
-    # t_min = t_end = 3 L/U at Re = 1 (cavity.run_times): it runs to the end
+    s = job.run(str(tmp_path), re=1.0, scheme="thesis", progress=False)
+    # t_min = t_end = 3 L/U at Re = 1 (jobs.cavity.run_times): it runs to the end
     assert not s["failed"] and s["t_end"] >= 3.0 - 1e-6  # seconds; L / U = 1 s here
     xc, yc = s["vortex_centre"]
     # thesis Table 4: (0.4930, 0.7680); Stokes (0.5, 0.7624), shifted down by the
@@ -321,9 +321,9 @@ def test_thesis_preset_re1_steady_stokes_like(tmp_path):
 
 @pytest.mark.slow
 def test_thesis_preset_re100_steady_near_the_thesis_table_9(tmp_path):
-    from sph_jax.cli import run_cavity
+    from sph_jax.jobs import cavity as job
 
-    s = run_cavity(re=100.0, scheme="thesis", out=str(tmp_path), progress=False)
+    s = job.run(str(tmp_path), re=100.0, scheme="thesis", progress=False)
     assert s["steady"] and not s["failed"]
     # c0 = 3.2 U (thesis_sound_speed_factor); Table 9: (0.5442, 0.745)
     assert np.hypot(*np.subtract(s["vortex_centre"], (0.5442, 0.745))) < 0.02, s
@@ -349,8 +349,8 @@ def test_virtual_wall_model_and_repulsion_change_the_thesis_result():
 def test_time_step_rules():
     scene, state, params = cavity.setup(re=1.0, scheme="thesis")
     h, c0 = float(params.h), float(params.c0)
-    assert sph_jax.step.stable_dt(scene, params, 0.0, rule="thesis") == pytest.approx(h / c0)
-    cfl = sph_jax.step.stable_dt(scene, params, float(params.lid_velocity))
+    assert sph_jax.stable_dt(scene, params, 0.0, rule="thesis") == pytest.approx(h / c0)
+    cfl = sph_jax.stable_dt(scene, params, float(params.lid_velocity))
     assert cfl < h / c0  # 5.16 ignores the 0.25 safety factor, the flow and viscosity
     with pytest.raises(ValueError, match="rule"):
-        sph_jax.step.stable_dt(scene, params, 0.0, rule="fast")
+        sph_jax.stable_dt(scene, params, 0.0, rule="fast")

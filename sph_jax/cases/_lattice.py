@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..kernels import get_kernel
+from ..physics.kernels import get_kernel
 
 
 def positive(name, value):

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import neighbours as nbl
-from ..core import Kind, Params, Scene, State
-from ..step import stable_dt
+from ..engine import neighbours as nbl
+from ..engine.core import Kind, Params, Scene, State
+from ..engine.step import stable_dt
 from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "setup_thesis", "sound_speed_factor", "thesis_sound_speed_factor",
-           "run_times", "GHIA_VORTEX_RE100", "SCHEMES"]
+           "GHIA_VORTEX_RE100", "SCHEMES"]
 
 SCHEMES = ("modern", "thesis")
 
@@ -72,20 +72,6 @@ def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,
     thesis's Table 9 is (0.544, 0.745). The limit of 25 is calibrated on that scan.
     """
     return float(min(1.0 / mach_limit, (artefact_limit * nx / re) ** 0.5))
-
-
-def run_times(re: float, *, t_end: float = 40.0, t_min: float = 10.0):
-    """(t_end, t_min) in L/U: the flow settles in about a diffusion time Re L / U at
-    low Re and by t ~ 10-20 L / U at Re = 100: t_end = min(t_end, 2 Re + 1),
-    t_min = min(t_min, Re / 2), and at least 3 for Re >= 1.
-
-    The floor of 3 L/U: the particle arrangement relaxes on the advective time even
-    where the flow itself is viscous-dominated. At Re = 1 (nx = 50) the kinetic energy
-    was steady by t = 0.9, but the vortex centre was still moving: x_c = 0.482 there,
-    0.497 averaged over t = 1.5-3 (Stokes symmetry: 0.5).
-    """
-    floor = 3.0 if re >= 1 else 0.0
-    return min(t_end, 2.0 * re + 1.0), min(t_min, max(floor, 0.5 * re))
 
 
 def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", **options):
@@ -261,3 +247,11 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)
     return scene, state, params
+
+
+def __getattr__(name):
+    if name == "run_times":  # moved in 0.2: run rules are the job's, not the set-up's
+        raise AttributeError("cases.cavity.run_times moved to sph_jax.jobs.cavity.run_times "
+                             "(in units of the time unit T = min(L/U, L^2/nu)); a cavity run "
+                             "with every rule is sph_jax.jobs.cavity.run(out, re=..., nx=...)")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

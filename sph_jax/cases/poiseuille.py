@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import neighbours as nbl
-from ..core import Kind, Params, Scene, State
-from ..step import stable_dt
+from ..engine import neighbours as nbl
+from ..engine.core import Kind, Params, Scene, State
+from ..engine.step import stable_dt
+from ..physics.kernels import get_kernel
 from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "analytic_velocity"]
@@ -60,8 +61,6 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     dx = width / nx
     h = h_factor * dx
     layers = wall_layers(kernel, h, dx)
-    from ..kernels import get_kernel
-
     cut = get_kernel(kernel).support * h + 0.3 * dx
     nl = max(int(round(length_factor * nx)), int(np.ceil(3 * cut / dx)) + 1)
     fluid = grid_points((nl, nx), dx, (0.0, 0.0))

@@ -20,11 +20,14 @@ is within 1.3 % and the mode amplitude within 2.6 % of the exact decay to t = 1.
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 
-from .. import neighbours as nbl
-from ..core import Kind, Params, Scene, State
-from ..step import stable_dt
+from ..analysis.interpolation import sample_velocity
+from ..engine import neighbours as nbl
+from ..engine.core import Kind, Params, Scene, State
+from ..engine.rollouts import relax
+from ..engine.step import stable_dt
 from ._lattice import grid_points, positive, positive_int, with_dt
 
 __all__ = ["setup", "analytic_velocity", "analytic_pressure", "decay_factor", "decay_diagnostics"]
@@ -86,8 +89,6 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
                     body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2)
     params = with_dt(params, stable_dt(scene, params, u0, cfl=cfl))
     if relax_steps:
-        from ..runner import relax
-
         blank = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                              m=np.full(n, rho0 * dx * dx), kind=np.full(n, Kind.FLUID))
         x = np.asarray(relax(scene, blank, params, int(relax_steps)).x)
@@ -108,10 +109,6 @@ def decay_diagnostics(scene, state, params, n_grid: int = 64):
     * ``mode_amplitude``: least-squares amplitude of the Taylor-Green mode.
     Each equals exp(-8 pi^2 t / Re) u0 for the exact solution.
     """
-    import jax.numpy as jnp
-
-    from ..analysis import sample_velocity
-
     x, v = state.x, state.v
     tau = 2.0 * jnp.pi
     shape = jnp.stack([-jnp.cos(tau * x[:, 0]) * jnp.sin(tau * x[:, 1]),

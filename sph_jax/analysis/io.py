@@ -13,15 +13,17 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["save_final_state", "write_centrelines_csv", "write_vtk_series", "write_json"]
+__all__ = ["save_final_state", "write_centrelines_csv", "write_vtk_series",
+           "write_vtk_frames", "write_pvd", "write_json"]
 
 
-def save_final_state(path, state, *, h, dx, length, lid_velocity, re):
-    """``npz`` with arrays x (N, d), v, rho, p, m, kind and scalars h, dx, length, ..."""
+def save_final_state(path, state, **scalars):
+    """``npz`` with arrays x (N, d), v, rho, p, m, kind, t, step, status and the given
+    scalars (e.g. h, dx, length, lid_velocity, re)."""
     np.savez(path, x=np.asarray(state.x), v=np.asarray(state.v), rho=np.asarray(state.rho),
              p=np.asarray(state.p), m=np.asarray(state.m), kind=np.asarray(state.kind),
-             h=float(h), dx=float(dx), length=float(length),
-             lid_velocity=float(lid_velocity), re=float(re))
+             t=np.asarray(state.t), step=np.asarray(state.step),
+             status=np.asarray(state.status), **{k: float(v) for k, v in scalars.items()})
 
 
 def write_centrelines_csv(path, analysis):
@@ -37,11 +39,17 @@ def write_centrelines_csv(path, analysis):
 
 def write_vtk_series(directory, frames, *, name="frame"):
     """Write ``frames`` (states) as ``directory/name_XXXXX.vtu`` + ``directory/name.pvd``."""
+    entries = write_vtk_frames(directory, frames, name=name)
+    return write_pvd(directory, entries, name=name)
+
+
+def write_vtk_frames(directory, frames, *, first=0, name="frame"):
+    """One ``.vtu`` per frame, numbered from ``first``; returns ``[(t, file name)]``."""
     import meshio
 
     os.makedirs(directory, exist_ok=True)
     entries = []
-    for k, s in enumerate(frames):
+    for k, s in enumerate(frames, start=first):
         x = np.asarray(s.x, dtype=np.float64)
         pts = np.zeros((len(x), 3))
         pts[:, : x.shape[1]] = x
@@ -56,13 +64,20 @@ def write_vtk_series(directory, frames, *, name="frame"):
         fname = f"{name}_{k:05d}.vtu"
         meshio.write(os.path.join(directory, fname), mesh)
         entries.append((float(s.t), fname))
-    with open(os.path.join(directory, f"{name}.pvd"), "w") as fh:
+    return entries
+
+
+def write_pvd(directory, entries, *, name="frame"):
+    """The ``.pvd`` collection listing ``entries`` ``[(t, file name)]``, written whole."""
+    path = os.path.join(directory, f"{name}.pvd")
+    with open(path + ".tmp", "w") as fh:
         fh.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
                  "  <Collection>\n")
         for t, fname in entries:
             fh.write(f'    <DataSet timestep="{t:.9g}" part="0" file={quoteattr(fname)}/>\n')
         fh.write("  </Collection>\n</VTKFile>\n")
-    return os.path.join(directory, f"{name}.pvd")
+    os.replace(path + ".tmp", path)
+    return path
 
 
 def write_json(path, obj):

@@ -2,7 +2,7 @@
 
 Every function is a pure ``jnp`` function of ``(scene, state, params)``, smooth in
 the particle positions and velocities and in the traced ``params.h`` (SPH /
-Shepard interpolation, ``analysis.sample_velocity``), so that
+Shepard interpolation, ``interpolation.sample_velocity``), so that
 
     jax.grad(lambda p: centreline_error(scene, simulate(scene, s0, p, n)[0], p, ref))(params)
 
@@ -16,12 +16,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .analysis import sample_velocity
-from .core import Params, Scene, State
-from .runner import kinetic_energy
+from ..engine.core import Params, Scene, State
+from .interpolation import sample_velocity
+from .references import ghia
 
 __all__ = ["centreline_profile", "centreline_residuals", "centreline_error",
            "averaged_centreline_error", "ghia_reference", "kinetic_energy", "psi_min"]
+
+
+def kinetic_energy(scene: Scene, state: State):
+    """Kinetic energy of the fluid, 0.5 sum m |v|^2 [J] (per unit depth in 2-D)."""
+    nf = scene.n_fluid
+    return 0.5 * jnp.sum(state.m[:nf] * jnp.sum(state.v[:nf] ** 2, axis=-1))
 
 
 def centreline_profile(scene: Scene, state: State, params: Params, positions, *,
@@ -42,8 +48,6 @@ def centreline_profile(scene: Scene, state: State, params: Params, positions, *,
 def ghia_reference(re: int) -> dict:
     """Ghia et al. 1982 at ``re`` as ``{"u": (y, u), "v": (x, v)}`` without the
     misprinted rows (``references.ghia`` marks them NaN)."""
-    from .references import ghia
-
     out = {}
     for comp, (pos, val) in ghia(re).items():
         ok = np.isfinite(val)

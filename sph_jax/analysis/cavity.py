@@ -1,14 +1,6 @@
 """Post-processing of cavity runs: centrelines, streamfunction, vortex centre, errors.
 
-Field values at arbitrary points come from Shepard-normalised SPH interpolation
-(Shepard 1968; Randles & Libersky 1996 eq. 2.3):
-
-    f(x) = sum_j V_j f_j W(x - x_j, h) / sum_j V_j W(x - x_j, h),   V_j = m_j / rho_j.
-
-Wall particles take part with their mirrored no-slip velocity 2 v_w - <v_f>
-(Adami et al. 2012 eq. 23), the same extension of the velocity field the
-viscous term sees, so profiles stay right up to the walls. Everything here is a
-jnp function of the state and ``params.h``: differentiable.
+Velocities at points come from the SPH interpolation of ``interpolation.sample_velocity``.
 """
 
 from __future__ import annotations
@@ -19,54 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .boundary import no_slip_velocity
-from .core import Params, Scene, State
-from .kernels import get_kernel
-from .neighbours import displacement
-from .rates import SHEPARD_FLOOR
-from .step import wall_velocity
+from .interpolation import sample_velocity, sampler
+from .references import reference_profiles, vortex_centres
 
-__all__ = ["sample_velocity", "mirrored_wall_velocity", "centrelines", "streamfunction",
+__all__ = ["centrelines", "streamfunction",
            "vortex_centre", "stagnation_point", "profile_errors", "analyse_cavity", "velocity_grid",
            "strip_profile", "sample_centreline"]
-
-
-def mirrored_wall_velocity(scene: Scene, state: State, params: Params):
-    """``(N, dim)`` velocities: fluid as is, walls 2 v_prescribed - Shepard mean of fluid.
-
-    Virtual walls (``wall_model="virtual"``) sit on the wall line and carry
-    their prescribed velocity as they are.
-    """
-    kern = get_kernel(scene.kernel)
-    nf = scene.n_fluid
-    if scene.n == nf:
-        return state.v
-    if scene.wall_model == "virtual":
-        return jnp.concatenate([state.v[:nf], wall_velocity(scene, state.kind[nf:], params)])
-    xw, xf = state.x[nf:], state.x[:nf]
-    w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)  # all pairs
-    vw = wall_velocity(scene, state.kind[nf:], params)
-    floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
-    return jnp.concatenate([state.v[:nf], no_slip_velocity(w.sum(1), w @ state.v[:nf], vw,
-                                                           floor=floor)])
-
-
-def _dist(scene, a, b):
-    d = displacement(scene, a, b)
-    r2 = jnp.sum(d * d, -1)
-    ok = r2 > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
-
-
-def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls: bool = True):
-    """Shepard-interpolated velocity at ``points`` ``(M, dim)`` -> ``(M, dim)``."""
-    kern = get_kernel(scene.kernel)
-    points = jnp.asarray(points, state.x.dtype)
-    v = mirrored_wall_velocity(scene, state, params) if walls else state.v
-    n = scene.n if walls else scene.n_fluid
-    vol = state.m[:n] / state.rho[:n]
-    w = kern.w(_dist(scene, points[:, None], state.x[None, :n]), params.h, scene.dim) * vol
-    return (w @ v[:n]) / jnp.maximum(w.sum(1), 1e-30)[:, None]
 
 
 def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
@@ -80,7 +30,7 @@ def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
     xp = np.asarray(x_points) * length
     pu = np.stack([np.full_like(yp, 0.5 * length), yp], 1)
     pv = np.stack([xp, np.full_like(xp, 0.5 * length)], 1)
-    f = _sampler(scene)
+    f = sampler(scene)
     pts = jnp.asarray(np.concatenate([pu, pv]))
     acc = np.zeros((len(pts), 2))
     for s in states:
@@ -142,7 +92,7 @@ def velocity_grid(scene, states, params, n_grid=101, *, length=1.0):
     g = np.linspace(0.0, length, n_grid)
     xx, yy = np.meshgrid(g, g, indexing="ij")
     pts = jnp.asarray(np.stack([xx.ravel(), yy.ravel()], 1))
-    f = _sampler(scene)
+    f = sampler(scene)
     acc = np.zeros((len(pts), 2))
     for s in states:
         for k in range(0, len(pts), 4096):
@@ -208,13 +158,7 @@ def stagnation_point(scene, states, params, guess, *, iters=12):
 
 
 @functools.lru_cache(maxsize=32)
-def _sampler(scene: Scene):
-    """``sample_velocity`` jitted once per scene (static) for ``(state, params, points)``."""
-    return jax.jit(lambda s, prm, pts: sample_velocity(scene, s, prm, pts))
-
-
-@functools.lru_cache(maxsize=32)
-def _newton_step(scene: Scene):
+def _newton_step(scene):
     """One Newton step towards the zero of the frame-averaged velocity, jitted per scene."""
     def mean_v(stacked, prm, p):
         f = jax.vmap(lambda s: sample_velocity(scene, s, prm, p[None])[0])
@@ -242,8 +186,6 @@ def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n
     Returns a dict (numpy / float values), with ``errors`` holding
     ``{ref}_{u|v}_{rms|max}`` and ``vortex_distance`` where a reference exists.
     """
-    from .references import reference_profiles, vortex_centres
-
     refs = reference_profiles(re)
     fine = np.linspace(0.0, 1.0, 201)
     u_f, v_f = centrelines(scene, states, params, fine, fine, length=length)

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import warnings
 
-import jax
 import numpy as np
+
+from .neighbours import allocate
+from .ranges import check_params, concrete
+from .step import stable_dt
 
 __all__ = ["check_params", "check_state", "check_inputs", "check_time_step",
            "TimeStepWarning"]
@@ -22,44 +25,6 @@ __all__ = ["check_params", "check_state", "check_inputs", "check_time_step",
 
 class TimeStepWarning(UserWarning):
     """``Params.dt`` is above the stable time step (``stable_dt``)."""
-
-
-def _concrete(x):
-    return not isinstance(x, jax.core.Tracer)
-
-
-# name: (test, valid range in words)
-_PARAM_RULES = {
-    "h": (lambda v: v > 0, "> 0"),
-    "c0": (lambda v: v > 0, "> 0"),
-    "nu": (lambda v: v >= 0, ">= 0"),
-    "rho0": (lambda v: v > 0, "> 0"),
-    "dt": (lambda v: v > 0, "> 0"),
-    "alpha": (lambda v: v >= 0, ">= 0"),
-    "beta": (lambda v: v >= 0, ">= 0"),
-    "p_background": (lambda v: v >= 0, ">= 0"),
-    "xsph_eps": (lambda v: (v >= 0) & (v <= 1), "in [0, 1]"),
-    "repulsion_strength": (lambda v: v >= 0, ">= 0"),
-    "repulsion_radius": (lambda v: v >= 0, ">= 0"),
-}
-
-
-def check_params(params) -> None:
-    """Every concrete leaf finite and in its valid range (batched leaves: every entry)."""
-    for name in ("h", "c0", "nu", "rho0", "lid_velocity", "dt", "body_force", *_PARAM_RULES):
-        value = getattr(params, name)
-        if not _concrete(value):
-            continue
-        v = np.asarray(value)
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"Params.{name} must be finite, got {name}={_show(v)}")
-        rule = _PARAM_RULES.get(name)
-        if rule is not None and not np.all(rule[0](v)):
-            raise ValueError(f"Params.{name} must be {rule[1]}, got {name}={_show(v)}")
-
-
-def _show(v):
-    return repr(float(v)) if v.ndim == 0 else np.array2string(v, threshold=6)
 
 
 def check_state(scene, state) -> None:
@@ -72,7 +37,7 @@ def check_state(scene, state) -> None:
         if got != shape:
             raise ValueError(f"state.{name} must have shape {shape} for this scene "
                              f"(n = {n} particles, dim = {dim}), got state.{name}.shape={got}")
-    if not all(_concrete(getattr(state, k)) for k in ("x", "v", "rho", "m")):
+    if not all(concrete(getattr(state, k)) for k in ("x", "v", "rho", "m")):
         return
     x = np.asarray(state.x)
     for name in ("x", "v"):
@@ -102,7 +67,7 @@ def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
     ``capacity``) the neighbour and cell buffers against the initial positions."""
     check_state(scene, state)
     check_params(params)
-    if _concrete(params.h):
+    if concrete(params.h):
         h = float(np.max(np.asarray(params.h)))
         if h > scene.h_max * (1 + 1e-6):  # float32 rounding of h itself
             raise ValueError(
@@ -110,10 +75,8 @@ def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
                 f"cut-off = support x h_max + skin = {scene.cutoff:.4g} wide, so a kernel of "
                 f"support {scene.support} x h = {scene.support * h:.4g} would miss neighbours), "
                 f"got h={h}; raise h_max and call neighbours.allocate")
-    if capacity and _concrete(state.x):
-        from . import neighbours as nbl
-
-        sized = nbl.allocate(scene, np.asarray(state.x), capacity_multiplier=1.0, extra=0,
+    if capacity and concrete(state.x):
+        sized = allocate(scene, np.asarray(state.x), capacity_multiplier=1.0, extra=0,
                              neighbour_multiplier=1.0, neighbour_extra=0)
         for name in ("neighbour_capacity", "cell_capacity"):
             need, have = getattr(sized, name), getattr(scene, name)
@@ -125,8 +88,6 @@ def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
 
 def check_time_step(scene, params, u_max: float, *, rule: str = "cfl") -> float:
     """Warn (``TimeStepWarning``) when ``params.dt`` exceeds ``stable_dt``; return the limit."""
-    from .step import stable_dt
-
     limit = stable_dt(scene, params, u_max, rule=rule)
     dt = float(np.max(np.asarray(params.dt)))
     if dt > limit * (1 + 1e-6):

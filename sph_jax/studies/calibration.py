@@ -25,7 +25,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .core import Params
+from ..cases import cavity
+from ..engine.core import Params
+from ..engine.rollouts import simulate
+from ..engine.step import stable_dt
 
 __all__ = ["to_unconstrained", "from_unconstrained", "calibrate", "gauss_newton"]
 
@@ -177,10 +180,6 @@ def cavity_av_problem(re: float = 100.0, nx: int = 20, *, t_end: float = 10.0,
     ``rollout(params) -> final State`` after ``n_steps`` steps to ``t_end`` (L/U)
     (``simulate`` with ``checkpoint``, differentiable).
     """
-    from . import runner
-    from .cases import cavity
-    from .step import stable_dt
-
     scene, state, params = cavity.setup(re=re, nx=nx, viscosity="none",
                                         artificial_viscosity=True, **options)
     if not 0 <= alpha <= alpha_max or not 0 <= beta <= alpha_max:
@@ -195,6 +194,6 @@ def cavity_av_problem(re: float = 100.0, nx: int = 20, *, t_end: float = 10.0,
     n_steps = int(np.ceil(t_end / dt))
 
     def rollout(p):
-        return runner.simulate(scene, state, p, n_steps, checkpoint=checkpoint)[0]
+        return simulate(scene, state, p, n_steps, checkpoint=checkpoint)[0]
 
     return scene, state, params, n_steps, rollout

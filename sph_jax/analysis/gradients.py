@@ -13,7 +13,7 @@ runs on ``lax.stop_gradient`` positions, and a pair entering or leaving the
 list contributes nothing at the kernel's edge, so the result is smooth anyway.
 h may be differentiated as long as it stays below ``Scene.h_max`` (the grid
 cut-off is static; the kernel uses the traced h). The neighbour buffers are
-static too: size them for the whole rollout with ``runner.fit_capacity`` and
+static too: size them for the whole rollout with ``engine.capacity.fit_capacity`` and
 guard the objective with ``checked``, or a rollout that overflowed (frozen at
 that step) is differentiated without a word.
 
@@ -47,7 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Params
+from ..engine.core import Params
 
 __all__ = ["direction", "taylor_test", "checked"]
 
@@ -59,7 +59,7 @@ def checked(value, state):
     ``State.status`` and freezes the state, whose observables (and gradients)
     would then silently belong to an earlier step. Wrap an objective in this
     so the failure shows (``calibration.calibrate`` stops on a NaN loss); size
-    the buffers with ``runner.fit_capacity`` first. The derivative is
+    the buffers with ``engine.capacity.fit_capacity`` first. The derivative is
     unchanged where the run succeeded.
     """
     return jnp.where(state.status == 0, value, jnp.nan)

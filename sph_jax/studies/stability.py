@@ -37,14 +37,17 @@ import pathlib
 import time
 import warnings
 
-import jax
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import neighbours as nbl
-from .cases import cavity, taylor_green
-from .runner import kinetic_energy, run
-from .validation import TimeStepWarning
+from ..analysis.observables import kinetic_energy
+from ..cases import taylor_green
+from ..driver import run
+from ..engine import neighbours as nbl
+from ..engine.validation import TimeStepWarning
+from ..jobs.base import cast
+from ..jobs.cavity import CavityJob
 
 __all__ = ["StressRun", "stress_runs", "run_one", "stress_test", "wall_excursion", "DEFAULTS"]
 
@@ -98,11 +101,13 @@ def stress_runs(quick: bool = False) -> list[StressRun]:
 
 
 def _setup(r: StressRun):
-    import equinox as eqx
-
+    """The case as its job builds it (the cavity's per-regime options included), with the
+    run's c0, CFL factor and initial disorder. Returns ``(scene, state, params, T)``."""
     c0 = {} if r.c0_factor is None else {"c0_factor": r.c0_factor}
     if r.case == "cavity":
-        scene, state, params = cavity.setup(re=r.re, nx=r.nx, cfl=r.cfl, **c0)
+        job = CavityJob(re=r.re, nx=r.nx, dtype="float64", options={"cfl": r.cfl, **c0})
+        scene, state, params = job.build()
+        t_unit = job.plan(scene, params).time_unit
         if r.perturbation:  # uniform in [-p, p] dx per axis, kept inside the walls
             nf, dx = scene.n_fluid, 1.0 / r.nx
             x = np.asarray(state.x).copy()
@@ -110,14 +115,10 @@ def _setup(r: StressRun):
             x[:nf] = np.clip(x[:nf], 0.05 * dx, 1.0 - 0.05 * dx)
             state = eqx.tree_at(lambda s: s.x, state, jnp.asarray(x, state.x.dtype))
             scene = nbl.allocate(scene, x)
-        return scene, state, params
-    return taylor_green.setup(re=r.re, nx=r.nx, cfl=r.cfl, perturbation=r.perturbation,
-                              relax_steps=200, **c0)
-
-
-def _cast(tree, dtype):
-    return jax.tree_util.tree_map(
-        lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, tree)
+        return scene, state, params, t_unit
+    scene, state, params = taylor_green.setup(re=r.re, nx=r.nx, cfl=r.cfl,
+                                              perturbation=r.perturbation, relax_steps=200, **c0)
+    return scene, state, params, min(1.0, r.re)  # L = U = 1: min(L/U, L^2/nu)
 
 
 def wall_excursion(scene, frames) -> float:
@@ -135,11 +136,9 @@ def wall_excursion(scene, frames) -> float:
 def run_one(r: StressRun, *, max_steps: int = 20000) -> dict:
     """Run one configuration; returns its row with ``stable``, ``cause``, ``step``."""
     t0 = time.perf_counter()
-    scene, state, params = _setup(r)
-    dtype = jnp.float64 if r.dtype == "float64" else jnp.float32
-    state, params = _cast(state, dtype), _cast(params, dtype)
-    nu = 1.0 / r.re
-    t_end = 2.0 * min(1.0, 1.0 / nu)  # L = U = 1: flow-through and diffusion times
+    scene, state, params, t_unit = _setup(r)
+    state, params = cast(state, r.dtype), cast(params, r.dtype)
+    t_end = 2.0 * t_unit  # two flow-through or diffusion times
     chunk = 250  # one compiled chunk per scene and dtype, whatever dt
     n_steps = chunk * max(1, min(max_steps // chunk, math.ceil(t_end / float(params.dt) / chunk)))
     with warnings.catch_warnings():  # dt above stable_dt is what the CFL axis is for

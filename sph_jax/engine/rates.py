@@ -1,7 +1,8 @@
 """The force evaluation: densities, pressures and rates at given positions.
 
-``evaluate_rates`` composes the terms chosen in the ``Scene``; a term that is
-off is not traced. Rows are targets, columns neighbour slots (see ``terms``).
+``evaluate_rates`` composes the terms chosen in the ``Scene`` in named stages
+(``fluid_density``, ``wall_fields``, ``strain_rates``, ``momentum``, ``energy``); a term
+that is off is not traced. Rows are targets, columns neighbour slots (see ``terms``).
 Only fluid rows get accelerations; wall rows get what the wall model needs
 (extrapolated pressure and no-slip velocity for the generalized wall BC,
 summed density and strain rate for the thesis's virtual particles).
@@ -12,23 +13,21 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from . import eos
-from . import neighbours as nbl
-from .boundary import (
+from ..physics import eos
+from ..physics.boundary import (
     extrapolate_wall_pressure,
     extrapolate_wall_tensor,
     extrapolate_wall_velocity,
 )
-from .core import Kind, Params, Scene, State
-from .corrections import (
+from ..physics.corrections import (
     correct_gradients,
     gradient_correction_matrix,
     shepard_filter,
     wall_repulsion_pair,
     xsph_velocity,
 )
-from .kernels import get_kernel
-from .stress import (
+from ..physics.kernels import get_kernel
+from ..physics.stress import (
     artificial_viscosity_monaghan_pair,
     energy_rate,
     strain_rate,
@@ -36,7 +35,7 @@ from .stress import (
     viscous_heating,
     viscous_strain_rate_pair,
 )
-from .terms import (
+from ..physics.terms import (
     continuity_density_rate,
     density_normalised,
     density_summation,
@@ -49,8 +48,11 @@ from .terms import (
     viscous_morris_pair,
     wall_pair_geometry,
 )
+from . import neighbours as nbl
+from .core import Kind, Params, Scene, State
 
-__all__ = ["evaluate_rates", "wall_velocity", "SHEPARD_FLOOR"]
+__all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
+           "wall_velocity", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -102,27 +104,39 @@ def _wall_strain_rate(pf, pw, eps_f, vol, nf, floor):
                                    floor=floor).reshape(-1, dim, dim)
 
 
-def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
-                   kick: float = 0.5, v_eval=None, rho_eval=None) -> State:
-    """Densities, pressures and rates at ``state.x``.
+class _Fluid(eqx.Module):
+    """The fluid rows after the density stage: pairs, densities, pressures, velocities."""
 
-    Args:
-      state: positions at the new time; ``state.v`` / ``state.vt`` the fluid's
-        (half-step) velocities.
-      nl: a neighbour list valid for ``state.x``.
-      rho_start: continuity scheme: fluid density at the start of the final
-        kick; the new density is ``rho_start + kick dt drho/dt``.
-      v_eval: fluid velocity the rates see, ``(Nf, dim)`` (default ``state.v``;
-        the leap-frog passes its predicted v(t), thesis 5.14).
-      rho_eval: fluid density for the pressure (leap-frog prediction), default
-        the new density.
-    Returns the state with ``rho, p, dvdt, dvtdt, drhodt, dedt, v_xsph`` (and
-    the walls' velocity) updated.
-    """
+    pairs: object  # terms.Pairs of the fluid rows
+    h: object      # pair smoothing length (scalar or (Nf, K))
+    w0: object     # W(0, h_i)
+    m_j: object    # (Nf, K) neighbour masses
+    rho: object    # (Nf,) new density
+    drho: object   # (Nf,) density rate
+    p: object      # (Nf,) pressure
+    v: object      # (Nf, dim) velocity the rates see
+
+
+class _Walls(eqx.Module):
+    """Every particle's density, pressure, volume and the velocity its neighbours see."""
+
+    pairs: object  # terms.Pairs of the wall rows, or None
+    rho: object    # (N,)
+    p: object      # (N,)
+    vol: object    # (N,) m / rho
+    v_eff: object  # (N, dim): fluid velocity, mirrored no-slip (Adami) or prescribed walls
+    v_w: object    # (Nw, dim)
+    floor: object  # the wall extrapolations' reference weight
+
+
+def fluid_density(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
+                  kick: float = 0.5, v_eval=None, rho_eval=None) -> _Fluid:
+    """Stage 1: fluid pairs (gradient-corrected, thesis 3.70), density by the scene's scheme
+    (summation Adami 2013 eq. 7 / thesis 4.8, normalised thesis 4.14, continuity Monaghan 1992
+    eq. 3.1 / thesis 5.12; CSPM filter thesis 3.68) and pressure (``physics.eos``)."""
     kern = get_kernel(scene.kernel)
-    n, nf, dim = scene.n, scene.n_fluid, scene.dim
-    nw = n - nf
-    x, m, dt = state.x, state.m, params.dt
+    nf = scene.n_fluid
+    m, dt = state.m, params.dt
     v_wall = wall_velocity(scene, state.kind[nf:], params)
     v_f = state.v[:nf] if v_eval is None else v_eval
     m_f, rho_prev = m[:nf], state.rho
@@ -133,8 +147,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         pf = correct_gradients(pf, inv_m)
     m_j = _gather(m, pf.j)
 
-    # --- density ---------------------------------------------------------------
-    drho = jnp.zeros((nf,), x.dtype)
+    drho = jnp.zeros((nf,), state.x.dtype)
     if scene.density == "continuity" or scene.smoothing_length == "rate":
         v_all = jnp.concatenate([v_f, v_wall])
         drho = continuity_density_rate(pf, v_f, _gather(v_all, pf.j), m_j)
@@ -149,20 +162,32 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         rho_f = shepard_filter(pf, w0_f, rho_f, m_f / rho_f, _gather(rho_c, pf.j),
                                _gather(m / rho_c, pf.j))
     p_f = eos.pressure(scene, rho_f if rho_eval is None else rho_eval, params)
+    return _Fluid(pairs=pf, h=h_f, w0=w0_f, m_j=m_j, rho=rho_f, drho=drho, p=p_f, v=v_f)
 
-    # --- walls -------------------------------------------------------------------
-    need_eps = scene.viscosity == "strain_rate"
+
+def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _Walls:
+    """Stage 2: what the wall particles carry for the fluid.
+
+    "adami": pressure and no-slip velocity extrapolated from the fluid neighbours
+    (Adami 2012 eqs. 22-28; walls out of the fluid's reach keep p(rho0) and v_wall, the
+    floor weight making the switch continuous, boundary.py note); "virtual": their own
+    summed density and the prescribed velocity (Liu & Liu 2003 sec. 4.4.3); "none": rho0.
+    """
+    kern = get_kernel(scene.kernel)
+    n, nf, dim = scene.n, scene.n_fluid, scene.dim
+    nw = n - nf
+    x, m, rho_prev = state.x, state.m, state.rho
+    v_wall = wall_velocity(scene, state.kind[nf:], params)
     pw = None
     if nw and scene.wall_model != "none":
-        pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n, need_eps)
+        pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n,
+                            scene.viscosity == "strain_rate")
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), x.dtype), params.h, dim)
     if pw is not None and scene.wall_model == "adami":
         fluid_mask = pw.j < nf  # extrapolate from the fluid neighbours only
-        feats = jnp.concatenate([p_f[:, None], rho_f[:, None], v_f], axis=1)
+        feats = jnp.concatenate([f.p[:, None], f.rho[:, None], f.v], axis=1)
         g = _gather(feats, jnp.where(fluid_mask, pw.j, nf))
         g_minus_a = params.body_force if scene.body_force else jnp.zeros((dim,), x.dtype)
-        # walls out of the fluid's reach keep p(rho0) and v_wall, and the floor
-        # weight makes the switch continuous (boundary.py note)
         p_w = extrapolate_wall_pressure(pw, fluid_mask, g[..., 0], g[..., 1], g_minus_a,
                                         p_ref=eos.pressure(scene, params.rho0, params),
                                         floor=floor)
@@ -181,32 +206,51 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         rho_w = jnp.broadcast_to(params.rho0, (nw,)).astype(x.dtype)
         p_w = eos.pressure(scene, rho_w, params)
         v_w = v_wall
-    rho = jnp.concatenate([rho_f, rho_w])
-    p = jnp.concatenate([p_f, p_w])
-    vol = m / rho
-    v_eff = jnp.concatenate([v_f, v_w])  # what neighbours see (mirrored no-slip for Adami)
+    rho = jnp.concatenate([f.rho, rho_w])
+    return _Walls(pairs=pw, rho=rho, p=jnp.concatenate([f.p, p_w]), vol=m / rho,
+                  v_eff=jnp.concatenate([f.v, v_w]), v_w=v_w, floor=floor)
 
-    # --- strain rate (thesis 4.27) for every particle a fluid particle can see ----
-    eps = None
-    if need_eps:
-        eps_f = strain_rate(pf, _gather(vol, pf.j), v_f, _gather(v_eff, pf.j))
-        if pw is not None and scene.wall_model == "adami":
-            eps_w = _wall_strain_rate(pf, pw, eps_f, vol, nf, floor)
-        elif pw is not None:  # virtual walls: own sum over fluid and wall neighbours
-            eps_w = strain_rate(pw, _gather(vol, pw.j), v_w, _gather(v_eff, pw.j))
-        else:
-            eps_w = jnp.zeros((nw, dim, dim), x.dtype)
-        eps = jnp.concatenate([eps_f, eps_w])
 
-    # --- momentum for fluid targets -------------------------------------------------
+def strain_rates(scene: Scene, f: _Fluid, w: _Walls):
+    """Stage 3 (viscosity "strain_rate"): the SPH strain-rate tensor (thesis 4.27) of every
+    particle a fluid particle can see, ``(N, dim, dim)``; dummy walls extrapolate the fluid's
+    (``_wall_strain_rate``), virtual walls sum their own."""
+    n, nf, dim = scene.n, scene.n_fluid, scene.dim
+    pf, pw = f.pairs, w.pairs
+    eps_f = strain_rate(pf, _gather(w.vol, pf.j), f.v, _gather(w.v_eff, pf.j))
+    if pw is not None and scene.wall_model == "adami":
+        eps_w = _wall_strain_rate(pf, pw, eps_f, w.vol, nf, w.floor)
+    elif pw is not None:  # virtual walls: own sum over fluid and wall neighbours
+        eps_w = strain_rate(pw, _gather(w.vol, pw.j), w.v_w, _gather(w.v_eff, pw.j))
+    else:
+        eps_w = jnp.zeros((n - nf, dim, dim), f.rho.dtype)
+    return jnp.concatenate([eps_f, eps_w])
+
+
+def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, eps):
+    """Stage 4: the fluid's accelerations.
+
+    Pressure (Adami 2013 eq. 8, Monaghan 1992 eq. 3.3 / thesis 4.20, or thesis 4.17),
+    Monaghan artificial viscosity (Monaghan 1992 eq. 4.2), viscosity (Morris 1997 eq. 8, or
+    the strain-rate stress of thesis 4.21-4.22), transport-velocity stress and background
+    pressure (Adami 2013 eqs. 13-15), wall repulsion (Monaghan 1994 eq. 4.1) and the body
+    force. Returns ``(dvdt, dvtdt, cons, visc, v_j, rho_j)``: ``cons`` / ``visc`` the per-pair
+    conservative and viscous parts ``(Nf, K, dim)`` the energy equation needs, ``v_j`` and
+    ``rho_j`` the neighbours' velocity and density (padded slots: 0 and 1).
+    """
+    n, nf, dim = scene.n, scene.n_fluid, scene.dim
+    nw = n - nf
+    pf, m_f = f.pairs, state.m[:nf]
+    rho_f, p_f, v_f, m_j = f.rho, f.p, f.v, f.m_j
+    dtype = state.x.dtype
     # Per-particle columns gathered once; V = m / rho gathered rather than divided
     # per pair (divisions dominated the pair arithmetic, see terms.py).
-    cols = [rho[:, None], p[:, None], vol[:, None], v_eff]
+    cols = [w.rho[:, None], w.p[:, None], w.vol[:, None], w.v_eff]
     if scene.transport_velocity:
         dv_f = state.vt[:nf] - state.v[:nf]  # v~ - v; zero on walls, so their A vanishes
-        cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), x.dtype)]))
+        cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), dtype)]))
     if scene.artificial_viscosity:
-        c_all = eos.sound_speed(scene, rho, params)
+        c_all = eos.sound_speed(scene, w.rho, params)
         cols.append(c_all[:, None])
     if eps is not None:
         cols.append(eps.reshape(n, dim * dim))
@@ -214,7 +258,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     rho_j = jnp.where(pf.mask, feats[..., 0], 1.0)  # never divide by a padded zero
     p_j, vol_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3:3 + dim]
     c = 3 + dim
-    vol_f = vol[:nf]
+    vol_f = w.vol[:nf]
 
     if scene.pressure_form == "adami":
         cons = pressure_pair(pf, m_f, rho_f, p_f, vol_f, rho_j, p_j, vol_j)
@@ -226,13 +270,13 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dv_j = feats[..., c:c + dim]
         c += dim
     if scene.artificial_viscosity:
-        c_f = c_all[:nf]
         cons = cons + artificial_viscosity_monaghan_pair(
-            pf, h_f, params.alpha, params.beta, c_f, feats[..., c], rho_f, rho_j, v_f, v_j, m_j)
+            pf, f.h, params.alpha, params.beta, c_all[:nf], feats[..., c], rho_f, rho_j, v_f,
+            v_j, m_j)
         c += 1
     visc = None
     if scene.viscosity == "morris":
-        visc = viscous_morris_pair(pf, h_f, params.nu, rho_f, v_f, m_j, rho_j, v_j)
+        visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_j)
     elif scene.viscosity == "strain_rate":
         eps_j = feats[..., c:c + dim * dim].reshape(feats.shape[:2] + (dim, dim))
         form = "symmetric" if scene.pressure_form == "symmetric" else "monaghan"
@@ -245,34 +289,67 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dvtdt = jnp.sum(transport_background_pair(pf, m_f, vol_f, vol_j, params.p_background),
                         axis=1)
     else:
-        dvtdt = jnp.zeros((nf, dim), x.dtype)
+        dvtdt = jnp.zeros((nf, dim), dtype)
     if scene.wall_repulsion:
         acc = acc + wall_repulsion_pair(pf, pf.j >= nf, params.repulsion_strength,
                                         params.repulsion_radius)
     dvdt = jnp.sum(acc, axis=1)
     if scene.body_force:
         dvdt = dvdt + params.body_force
+    return dvdt, dvtdt, cons, visc, v_j, rho_j
 
-    zero_f = jnp.zeros((nf,), x.dtype)
-    dedt = zero_f
-    if scene.energy:  # thesis 4.7 / 5.12
-        dedt = energy_rate(v_f, v_j, cons)
-        if scene.viscosity == "morris":
-            dedt = dedt + energy_rate(v_f, v_j, visc)
-        elif scene.viscosity == "strain_rate":
-            dedt = dedt + viscous_heating(params.nu, eps[:nf])
+
+def energy(scene: Scene, params: Params, f: _Fluid, eps, cons, visc, v_j):
+    """Stage 5 (``Scene.energy``): de/dt of the fluid (thesis 4.7 / 5.12), ``(Nf,)``."""
+    nf = scene.n_fluid
+    dedt = energy_rate(f.v, v_j, cons)
+    if scene.viscosity == "morris":
+        dedt = dedt + energy_rate(f.v, v_j, visc)
+    elif scene.viscosity == "strain_rate":
+        dedt = dedt + viscous_heating(params.nu, eps[:nf])
+    return dedt
+
+
+def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
+                   kick: float = 0.5, v_eval=None, rho_eval=None) -> State:
+    """Densities, pressures and rates at ``state.x``: the stages above, in order.
+
+    Args:
+      state: positions at the new time; ``state.v`` / ``state.vt`` the fluid's
+        (half-step) velocities.
+      nl: a neighbour list valid for ``state.x``.
+      rho_start: continuity scheme: fluid density at the start of the final
+        kick; the new density is ``rho_start + kick dt drho/dt``.
+      v_eval: fluid velocity the rates see, ``(Nf, dim)`` (default ``state.v``;
+        the leap-frog passes its predicted v(t), thesis 5.14).
+      rho_eval: fluid density for the pressure (leap-frog prediction), default
+        the new density.
+    Returns the state with ``rho, p, dvdt, dvtdt, drhodt, dedt, v_xsph`` (and
+    the walls' velocity) updated.
+    """
+    n, nf, dim = scene.n, scene.n_fluid, scene.dim
+    nw = n - nf
+    dtype = state.x.dtype
+    f = fluid_density(scene, state, nl, params, rho_start, kick=kick, v_eval=v_eval,
+                      rho_eval=rho_eval)
+    w = wall_fields(scene, state, nl, params, f)
+    eps = strain_rates(scene, f, w) if scene.viscosity == "strain_rate" else None
+    dvdt, dvtdt, cons, visc, v_j, rho_j = momentum(scene, state, params, f, w, eps)
+    dedt = energy(scene, params, f, eps, cons, visc, v_j) if scene.energy \
+        else jnp.zeros((nf,), dtype)
     v_xsph = state.v_xsph
     if scene.xsph:
-        v_xsph = jnp.concatenate([xsph_velocity(pf, params.xsph_eps, rho_f, v_f, m_j, rho_j, v_j),
-                                  jnp.zeros((nw, dim), x.dtype)])
-
-    zw, zw1 = jnp.zeros((nw, dim), x.dtype), jnp.zeros((nw,), x.dtype)
+        v_xsph = jnp.concatenate([xsph_velocity(f.pairs, params.xsph_eps, f.rho, f.v, f.m_j,
+                                                rho_j, v_j),
+                                  jnp.zeros((nw, dim), dtype)])
+    v_wall = wall_velocity(scene, state.kind[nf:], params)
+    zw, zw1 = jnp.zeros((nw, dim), dtype), jnp.zeros((nw,), dtype)
     return State(
-        x=x, v=jnp.concatenate([state.v[:nf], v_wall]),
+        x=state.x, v=jnp.concatenate([state.v[:nf], v_wall]),
         vt=jnp.concatenate([state.vt[:nf], v_wall]),
-        rho=rho, p=p, m=m, kind=state.kind,
+        rho=w.rho, p=w.p, m=state.m, kind=state.kind,
         dvdt=jnp.concatenate([dvdt, zw]), dvtdt=jnp.concatenate([dvtdt, zw]),
-        drhodt=jnp.concatenate([drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
+        drhodt=jnp.concatenate([f.drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
         h=state.h, v_xsph=v_xsph,
         t=state.t, step=state.step, status=state.status, fail_step=state.fail_step,
     )

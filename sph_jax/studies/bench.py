@@ -1,6 +1,6 @@
 """Benchmark: time against error for the cavity at Re = 100 (``sph-jax bench``).
 
-``bench(out_dir)`` runs ``cli.run_cavity`` (the main job: steady state, then
+``bench(out_dir)`` runs the main job (``jobs.cavity``: steady state, then
 the profiles averaged over the last 5 L/U against Ghia et al. 1982) for every
 resolution and dtype, each in its own process, so that each configuration has
 its own peak memory (``ru_maxrss``) and compile time. It writes ``bench.json``
@@ -30,6 +30,9 @@ import subprocess
 import sys
 import time
 
+from ..jobs import cavity
+from .bench_pysph import pysph_bench
+
 __all__ = ["bench", "plot_pareto", "NXS", "QUICK"]
 
 NXS = (20, 30, 40, 50, 60, 80)
@@ -38,11 +41,11 @@ QUICK = {"nxs": (12, 16), "dtypes": ("float32",), "t_end": 3.0, "t_min": 1.0}
 
 def _one(nx: int, dtype: str, out: str, t_end, t_min) -> dict:
     """Child process: one main-job run; prints its row as JSON on the last line."""
-    from .cli import run_cavity
-
     t0 = time.perf_counter()
-    s = run_cavity(re=100.0, nx=nx, out=out, t_end=t_end, t_min=t_min, progress=False,
-                   x64=dtype == "float64")
+    s = cavity.run(out, force=True, progress=False, re=100.0, nx=nx, t_end=t_end, t_min=t_min,
+                   dtype=dtype)
+    if s["status"] not in ("steady", "completed"):
+        raise RuntimeError(f"bench: nx = {nx} {dtype}: {s['message']}")
     wall = time.perf_counter() - t0
     e = s["errors"]
     return {"nx": nx, "dtype": dtype, "n_particles": s["n_fluid"] + s["n_wall"],
@@ -73,8 +76,9 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
     for dtype in dtypes:
         for nx in nxs:
             run_dir = out / f"nx{nx}_{dtype}"
-            cmd = [sys.executable, "-m", "sph_jax.bench", "--one", str(nx), dtype, str(run_dir),
-                   "none" if t_end is None else str(t_end), "none" if t_min is None else str(t_min)]
+            cmd = [sys.executable, "-m", "sph_jax.studies.bench", "--one", str(nx), dtype,
+                   str(run_dir), "none" if t_end is None else str(t_end),
+                   "none" if t_min is None else str(t_min)]
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
                 raise RuntimeError(f"bench: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
@@ -89,8 +93,6 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
                 f"{row['v_rms']:.4f}, centre {row['vortex_distance']:.4f}")
             (out / "bench.json").write_text(json.dumps(rows, indent=1))  # keep what is done
     if pysph:
-        from .bench_pysph import pysph_bench
-
         rows += pysph_bench(pysph, str(out / "pysph"), nx=pysph_nx, log=log)
         (out / "bench.json").write_text(json.dumps(rows, indent=1))
     plot_pareto([r for r in rows if r["code"] == "sph_jax"], out / "pareto.png")

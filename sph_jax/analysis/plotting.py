@@ -54,11 +54,11 @@ def plot_flow(path, analysis, state=None, *, n_fluid=None, length=1.0, lid_veloc
     plt.close(fig)
 
 
-def plot_kinetic_energy(path, times, energies):
-    """Kinetic energy against time (convergence to steady state)."""
+def plot_kinetic_energy(path, times, energies, *, unit="L/U"):
+    """Kinetic energy against time (convergence to steady state); ``times`` in ``unit``."""
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(times, energies, "k.-", ms=3)
-    ax.set(xlabel="t U / L", ylabel="kinetic energy", title="convergence in time")
+    ax.set(xlabel=f"t / ({unit})", ylabel="kinetic energy", title="convergence in time")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

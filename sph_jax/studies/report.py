@@ -13,23 +13,18 @@ to steady state with ``scheme="thesis"`` (its Liu & Liu 2003 method, 40 x 40) an
 4. a summary table (vortex-centre error, mean / max centreline deviation, particles, steps,
    wall time), with ``report.json`` holding every number.
 
-Run rules (``run_settings``), from the physics rather than tuned per case:
+Every case is run by the cavity job (``sph_jax.jobs.cavity``: Re = 0 as Stokes flow at
+Re = 1e-3, the time unit T = min(L/U, L^2/nu), end time, earliest stop, steady-state test,
+averaging window and the modern scheme's per-regime options are its rules), in float64, so
+that ``sph-jax cavity --re X --scheme S --x64`` gives the report's numbers. ``--quick`` only
+shortens the runs. Notes on the rules that matter for the thesis's cases:
 
-* Re = 0 (Stokes flow) is run at Re = 1e-3: inertia is 1e-3 of the viscous force, far below
-  the discretisation error; Stokes symmetry then puts the vortex centre at x = 0.5.
-* Time unit T = min(L/U, L^2/nu): the advective time, or at Re < 1 the diffusion time. The
-  slowest Stokes mode of the square decays as exp(-52.3 nu t / L^2) (the clamped-plate
-  buckling eigenvalue 5.30 pi^2), so Stokes flow is steady to 1e-4 after 0.18 L^2/nu.
-  t_end = min(40, 2 Re + 1) T and t_min = min(10, max(3, Re / 2)) T for Re >= 1
-  (``cavity.run_times``), 0.6 T and 0.4 T below (Stokes flow is steady to 1e-7 by 0.3 T);
-  the run stops once the kinetic energy changes by less than 1 % per T.
-  Profiles are averaged over the last min(5 T, t_end / 2) of the run.
 * Sound speed: ``cavity.sound_speed_factor`` (modern: c0 = max(10 U, sqrt(nu U / (h delta)),
   2 nu / h)) and ``cavity.thesis_sound_speed_factor`` (thesis). At low Re, 2 nu / h is the
   physics, not only free: in a viscous-dominated compressible fluid a density disturbance
   relaxes in nu / c0^2, which must be short against L^2 / nu, i.e. c0 >> nu / L (with
   c0 = 6 nu / L at Re = 0.01, nx = 30, the vortex was 9 % weak).
-* Modern scheme below Re = 1: no transport velocity (``modern_options``).
+* Modern scheme below Re = 1: no transport velocity (``jobs.cavity.regime_options``).
 * The time step is each scheme's (viscous-limited at low Re: about 9 (L/h)^2 steps per
   diffusion time).
 """
@@ -42,15 +37,18 @@ import time
 
 import numpy as np
 
-from .references import SEED_RES, seed_centrelines, seed_vortex_centres
+from ..analysis.cavity import sample_centreline
+from ..analysis.references import SEED_RES, ghia, seed_centrelines, seed_vortex_centres
+from ..jobs.base import run_job
+from ..jobs.cavity import STOKES_RE, CavityJob, CavitySettings, regime_options, run_times
+from .report_write import write_report
 
-__all__ = ["REPORT_RES", "QUICK_RES", "STOKES_RE", "SCHEMES", "run_settings", "run_case",
+__all__ = ["REPORT_RES", "QUICK_RES", "SCHEMES", "run_settings", "run_case",
            "percent_difference", "vortex_table", "deviation_table", "summary_rows", "report",
            "reference_check", "load_report", "rewrite_report", "local_cubic"]
 
 REPORT_RES = SEED_RES
 QUICK_RES = (0.0, 10.0, 100.0)
-STOKES_RE = 1e-3
 SCHEMES = ("thesis", "modern")
 THESIS_ROW = "thesis (seed, SPH 40x40)"
 # (table, point) where the thesis's printed absolute deviation is not |thesis - reference|
@@ -61,13 +59,13 @@ THESIS_DEVIATION_SLIPS = [(13, 4), (16, 8), (16, 11), (16, 15), (16, 16), (16, 1
 
 
 def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool = False) -> dict:
-    """Set-up options and run lengths of one case (rules in the module docstring).
+    """One case of the report: the cavity job's settings and its rules, in units of T.
 
     Returns ``{"re", "run_re", "scheme", "nx", "options", "t_unit" (in L/U), "t_end",
-    "t_min", "average" (all three in t_unit), "steady_tol" (per t_unit)}``.
+    "t_min", "average" (all three in t_unit), "steady_tol" (per t_unit), "job"}``; ``job``
+    holds the ``CavitySettings`` fields that differ from the job's own rules (only the
+    lengths of a quick run).
     """
-    from .cases import cavity
-
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {list(SCHEMES)}, got scheme={scheme!r}")
     if not re >= 0:
@@ -75,73 +73,55 @@ def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool =
     run_re = max(float(re), STOKES_RE)
     if nx is None:
         nx = 12 if quick else (40 if scheme == "thesis" else 50)
-    if run_re >= 1:
-        t_end, t_min = cavity.run_times(run_re)
-    else:
-        t_end, t_min = 0.6, 0.4
+    t_end, t_min = run_times(run_re)
+    job = {}
     if quick:  # coarse and short: a smoke run of every code path, not a validation
         t_end, t_min = (min(t_end, 2.0), min(t_min, 1.0)) if run_re >= 1 else (0.15, 0.1)
-    options = modern_options(run_re) if scheme == "modern" else {}
+        job = {"t_end": t_end, "t_min": t_min}
+    default = CavitySettings()
     return {"re": float(re), "run_re": run_re, "scheme": scheme, "nx": int(nx),
-            "options": options, "t_unit": min(1.0, run_re), "t_end": t_end, "t_min": t_min,
-            "average": min(5.0, 0.5 * t_end), "steady_tol": 0.01}
-
-
-def modern_options(run_re: float) -> dict:
-    """Per-Re options of the modern scheme: no transport velocity below Re = 1.
-
-    The transport-velocity formulation (Adami et al. 2013) keeps particles ordered under
-    advection. Below Re = 1 the flow is steady (0.3 L^2 / nu) before a particle has travelled
-    0.3 Re L, so the lattice stays ordered without it, and its background pressure
-    p_b = rho0 c0^2, with the viscous-limited c0 ~ 2 nu / h, only adds error. Measured at
-    nx = 30, Re = 0.01: psi_min -0.109 with it, -0.0997 without (Stokes: -0.1000); nx = 50,
-    Re = 0.1: x_c 0.482 with it, 0.495 without (Stokes symmetry: 0.5). At Re = 1 it is still
-    needed: without it fluid crossed the lid surface at t = 0.8 L/U (nx = 30; measured with
-    the escape check at the surface itself, before ``Scene.escape_margin``).
-    """
-    return {"transport_velocity": False} if run_re < 1 else {}
+            "options": regime_options(run_re, scheme), "t_unit": min(1.0, run_re),
+            "t_end": t_end, "t_min": t_min,
+            "average": min(default.average_time, 0.5 * t_end),
+            "steady_tol": default.steady_tol, "job": job}
 
 
 def run_case(settings: dict, *, sampling: str = "sph", progress: bool = False) -> dict:
-    """Run one case of ``run_settings`` and analyse it.
+    """Run one case of ``run_settings`` with the cavity job (float64) and analyse it.
 
     Returns the settings plus ``n_particles``, ``c0_factor``, ``dt``, ``n_steps``, ``t_end_run``
     (in t_unit), ``steady``, ``failed``, ``message``, ``wall_s``, ``vortex_centre``,
     ``psi_min``, ``fine`` (u(y), v(x) on 201 points) and ``tables`` (seed table -> values at
     its positions, by ``sampling``).
     """
-    from .analysis import analyse_cavity, sample_centreline
-    from .cases import cavity
-    from .runner import run
-
     t0 = time.perf_counter()
-    scene, state, params = cavity.setup(re=settings["run_re"], nx=settings["nx"],
-                                        scheme=settings["scheme"], **settings["options"])
+    job = CavityJob(re=settings["re"], nx=settings["nx"], scheme=settings["scheme"],
+                    dtype="float64", **settings["job"])
+    done = run_job(job, None, progress=progress, log=lambda *_: None)
+    summary, res, scene, params = done.summary, done.result, done.prepared.scene, \
+        done.prepared.params
     length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
-    t_unit = settings["t_unit"] * length / lid
-    dt = float(params.dt)
-    chunk = max(10, int(round(min(1.0, settings["t_end"] / 20) * t_unit / dt / 10)) * 10)
-    res = run(scene, state, params, t_end=settings["t_end"] * t_unit, chunk_steps=chunk,
-              save_every=chunk // 10, steady_tol=settings["steady_tol"] / t_unit,
-              steady_chunks=3, t_min=settings["t_min"] * t_unit, progress=progress)
-    t_last = float(res.state.t)
-    window = min(settings["average"] * t_unit, 0.5 * t_last)
-    frames = [f for f in res.frames if float(f.t) >= t_last - window] or [res.state]
-    a = analyse_cavity(res.scene, frames, params, re=settings["run_re"], length=length,
-                       lid_velocity=lid)
     tables, other = {}, {}  # the chosen sampling, and the other one for comparison
-    for t in seed_centrelines(settings["re"]):
-        for method, dest in ((sampling, tables), ({"sph": "strip", "strip": "sph"}[sampling],
-                                                   other)):
-            val = sample_centreline(res.scene, frames, params, t["position"],
-                                    component=t["component"], method=method,
-                                    dx=length / settings["nx"], length=length)
-            dest[t["table"]] = (np.asarray(val) / lid).tolist()
+    frames = []
+    a = {"vortex_centre": [float("nan")] * 2, "psi_min": float("nan"),
+         "fine": {"s": [], "u": [], "v": []}}
+    if done.analysis is not None:
+        a = done.analysis["analysis"]
+        frames = job.averaged_frames(res, done.prepared.plan)
+        for t in seed_centrelines(settings["re"]):
+            for method, dest in ((sampling, tables),
+                                 ({"sph": "strip", "strip": "sph"}[sampling], other)):
+                val = sample_centreline(res.scene, frames, params, t["position"],
+                                        component=t["component"], method=method,
+                                        dx=length / settings["nx"], length=length)
+                dest[t["table"]] = (np.asarray(val) / lid).tolist()
     return {**settings, "sampling": sampling, "n_particles": scene.n_fluid,
             "n_wall": scene.n_wall + scene.n_moving, "c0_factor": float(params.c0) / lid,
-            "dt": dt, "n_steps": int(res.state.step), "t_end_run": t_last / t_unit,
-            "steady": res.steady, "failed": res.failed, "message": res.message,
-            "wall_s": time.perf_counter() - t0, "averaged_frames": len(frames),
+            "dt": float(params.dt), "n_steps": summary["n_steps"],
+            "t_end_run": summary["t_end"] / summary["time_unit"],
+            "steady": summary["steady"], "failed": done.analysis is None,
+            "message": summary["message"], "wall_s": time.perf_counter() - t0,
+            "averaged_frames": len(frames),
             "vortex_centre": [float(c) for c in a["vortex_centre"]], "psi_min": a["psi_min"],
             "fine": {k: np.asarray(v).tolist() for k, v in a["fine"].items()},
             "tables": tables, "tables_other_sampling": other}
@@ -214,8 +194,6 @@ def reference_check(re: float) -> list[dict]:
     difference. A solution on the accurate profile deviates from the reference by about
     this much.
     """
-    from .references import ghia
-
     if float(re) == 100.0:
         g, against = ghia(100), "Ghia et al. 1982"
     elif 0.0 < float(re) <= 1.0:
@@ -255,8 +233,6 @@ def load_report(path: str) -> dict:
 def rewrite_report(out: str) -> dict:
     """Re-render ``out/report.md`` and its figures from ``out/report.json`` (no runs);
     the reference checks are recomputed."""
-    from .report_write import write_report
-
     rep = load_report(os.path.join(out, "report.json"))
     rep["reference_check"] = {float(re): reference_check(float(re)) for re in rep["res"]}
     rep["deviation_slips"] = THESIS_DEVIATION_SLIPS
@@ -291,8 +267,6 @@ def report(out: str, *, res=None, schemes=SCHEMES, quick: bool = False, sampling
     particles per side (default 40 thesis, 50 modern; 12 with ``quick``). Returns the report
     dict (``cases``, ``vortex``, ``deviation``, ``summary``, ``wall_s``).
     """
-    from .report_write import write_report
-
     if sampling not in ("sph", "strip"):
         raise ValueError(f"sampling must be 'sph' or 'strip', got sampling={sampling!r}")
     res = tuple(QUICK_RES if quick else REPORT_RES) if res is None else tuple(res)

@@ -14,7 +14,8 @@ import re as regex  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .plotting import finish  # noqa: E402
+from ..analysis.plotting import finish  # noqa: E402
+from ..analysis.references import ghia  # noqa: E402
 
 __all__ = ["write_report", "plot_report_centrelines", "plot_vortex_centres", "markdown_to_html"]
 
@@ -86,8 +87,6 @@ def plot_report_centrelines(path, re, cases, dts):
         ax[k].plot(*xy(p, r), "ko", mfc="none", label=d["reference"])
         ax[k].plot(*xy(p, t), "rx", label="thesis (published)")
     if float(re) == 100.0:
-        from .references import ghia
-
         g = ghia(100)
         ax[0].plot(g["u"][1], g["u"][0], "s", color="C2", mfc="none", ms=5, label="Ghia 1982")
         ax[1].plot(g["v"][0], g["v"][1], "s", color="C2", mfc="none", ms=5, label="Ghia 1982")

@@ -21,9 +21,11 @@ import equinox as eqx
 import jax.numpy as jnp
 from jax import Array
 
-from .kernels import get_kernel
+from ..physics.kernels import get_kernel
+from .ranges import check_params
 
-__all__ = ["Kind", "Status", "Scene", "Params", "State", "describe_status"]
+__all__ = ["Kind", "Status", "OVERFLOW", "Scene", "Params", "State", "describe_status",
+           "SimulationError"]
 
 
 class Kind(enum.IntEnum):
@@ -54,6 +56,18 @@ _STATUS_TEXT = {
     Status.ESCAPED: "fluid particle left the domain (through a wall)",
     Status.SMOOTHING_LENGTH: "smoothing length grew past Scene.h_max (grid cut-off too short)",
 }
+
+
+# the bits the host driver mends by growing buffers (and rerunning the chunk)
+OVERFLOW = Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
+
+
+class SimulationError(RuntimeError):
+    """A run or a capacity fit failed; ``result`` carries what was computed up to the failure."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
 
 
 def describe_status(code: int) -> str:
@@ -319,9 +333,7 @@ class Params(eqx.Module):
     repulsion_radius: Array = eqx.field(converter=_as_float, default=0.0)
 
     def __check_init__(self):
-        from .validation import check_params  # ranges of concrete values; tracers pass
-
-        check_params(self)
+        check_params(self)  # ranges of concrete values; tracers pass
 
 
 class State(eqx.Module):

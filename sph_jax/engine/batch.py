@@ -10,30 +10,27 @@ of its own separate run. Under plain ``vmap`` the rebuild ``cond`` would become
 a ``select`` and every member would rebuild every step (3.3x slower at
 nx = 30); rebuilding all members whenever one needed it cost 10-25 %.
 
-``run_sweep`` is the host driver: chunks, per-member end times and steady-state
-stops (a finished member is frozen by a mask; it still costs its share of the
-batched arithmetic), per-member failure messages, reallocation of the neighbour
-buffers for the worst member, and the batch axis sharded over all visible
-devices with ``jax.sharding`` (``Mesh`` + ``NamedSharding``).
+With ``mesh``, the batch axis is split over the mesh's devices (``jax.shard_map``).
+The host loop around it (per-member end times, steady-state stops, failure
+messages, reallocation) is ``sph_jax.driver.run_sweep``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.sharding import Mesh, PartitionSpec
 
 from . import neighbours as nbl
-from .core import Params, Scene, State, Status, describe_status
-from .runner import _energy_rate, _grow, _progress, initialise, kinetic_energy, scan_steps
+from .core import Params, Scene, State
+from .rollouts import initialise, scan_steps
 from .step import complete, drift, make_step
 
-__all__ = ["batch_params", "stack_params", "batch_size", "sweep", "run_sweep", "SweepResult"]
+__all__ = ["batch_params", "stack_params", "batch_size", "sweep", "default_mode", "MODES"]
 
 
 def batch_params(params: Params, **values) -> Params:
@@ -66,8 +63,6 @@ def batch_size(params_batch: Params) -> int:
 
 
 def _replace(params, name, value):
-    import equinox as eqx
-
     return eqx.tree_at(lambda p: getattr(p, name), params, value)
 
 
@@ -214,148 +209,3 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
     sharded = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec),
                             out_specs=(spec, frame_spec), check_vma=False)
     return sharded(state, params_batch, active)
-
-
-@dataclasses.dataclass
-class SweepResult:
-    """What ``run_sweep`` returns.
-
-    Attributes:
-      states: final states, leading batch axis (frozen at the last good step).
-      scene: scene actually used (capacities may have grown).
-      members: per member: ``status``, ``failed``, ``steady``, ``message``,
-        ``n_steps``, ``t``.
-      frames: per member, a list of saved single states (while it was active).
-      times, kinetic_energy: per member, per chunk.
-      compile_s, run_s, timed_steps, n_devices, n_reallocations.
-    """
-
-    states: State
-    scene: Scene
-    members: list
-    frames: list
-    times: list
-    kinetic_energy: list
-    compile_s: float
-    run_s: float
-    timed_steps: int
-    n_devices: int
-    n_reallocations: int = 0
-
-    def member_state(self, k: int) -> State:
-        return jax.tree_util.tree_map(lambda a: a[k], self.states)
-
-
-def _shard(tree, sharding):
-    return jax.tree_util.tree_map(lambda a: jax.device_put(a, sharding), tree)
-
-
-def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_steps: int = 500,
-              save_every: int | None = None, steady_tol: float | None = None,
-              steady_chunks: int = 3, t_min=0.0, devices=None, mode: str | None = None,
-              progress: bool = True, max_reallocations: int = 5) -> SweepResult:
-    """Host driver of a sweep: run every member to its ``t_end`` or steady state.
-
-    ``t_end``, ``t_min`` and ``steady_tol`` are scalars or ``(B,)`` arrays (per
-    member: a low-Re member settles on its own, much shorter, time scale).
-    The batch axis is sharded over ``devices`` (default: all visible devices);
-    the batch is padded with inactive copies to a multiple of the device count.
-    """
-    b = batch_size(params_batch)
-    devices = list(jax.devices() if devices is None else devices)
-    n_dev = len(devices)
-    pad = (-b) % n_dev
-    bp = b + pad
-    idx = np.concatenate([np.arange(b), np.full(pad, b - 1)]).astype(int)
-    params_p = jax.tree_util.tree_map(lambda a: a[idx], params_batch)
-    t_end = np.broadcast_to(np.asarray(t_end, float), (b,))[idx]
-    t_min = np.broadcast_to(np.asarray(t_min, float), (b,))[idx]
-    tol = None if steady_tol is None else np.broadcast_to(np.asarray(steady_tol, float), (b,))[idx]
-    if save_every is not None and chunk_steps % save_every:
-        raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
-    mesh = Mesh(np.array(devices), ("batch",))
-    sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (bp,) + a.shape), state) \
-        if state.x.ndim == 2 else jax.tree_util.tree_map(lambda a: a[idx], state)
-    states, params_p = _shard(states, sharding), _shard(params_p, sharding)
-    mesh = mesh if n_dev > 1 else None
-    mode = default_mode() if mode is None else mode
-
-    dts = np.asarray(params_p.dt, float)
-    n_max = int(np.max(np.ceil(t_end / dts)))
-    bar = _progress(n_max, progress)
-    steady = np.zeros(bp, bool)
-    failed = np.zeros(bp, bool)
-    messages = [""] * bp
-    frames = [[] for _ in range(bp)]
-    times = [[] for _ in range(bp)]
-    energies = [[] for _ in range(bp)]
-    compile_s = run_s = 0.0
-    timed = n_realloc = 0
-    first = fresh = True
-    ke = jax.jit(jax.vmap(lambda s: kinetic_energy(scene, s)))
-    while True:
-        t_now = np.asarray(states.t, float)
-        active = (t_now < t_end - 0.5 * dts) & ~steady & ~failed
-        active[b:] = False
-        if not active.any():
-            break
-        t0 = time.perf_counter()
-        new, fr = sweep(scene, states, params_p, chunk_steps, save_every=save_every,
-                        active=_shard(jnp.asarray(active), sharding), fresh=fresh, mode=mode,
-                        mesh=mesh)
-        new = jax.block_until_ready(new)
-        elapsed = time.perf_counter() - t0
-        if first:
-            compile_s, first = elapsed, False
-        else:
-            run_s, timed = run_s + elapsed, timed + chunk_steps
-        codes = np.asarray(new.status)
-        grow = Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
-        if np.any(codes & grow):
-            if n_realloc >= max_reallocations:
-                raise RuntimeError(f"neighbour buffers still overflow after {n_realloc} "
-                                   "reallocations")
-            x_all = np.asarray(states.x).reshape(-1, scene.n, scene.dim)
-            scene = _grow(scene, int(np.bitwise_or.reduce(codes)), x_all[0])
-            ke = jax.jit(jax.vmap(lambda s, sc=scene: kinetic_energy(sc, s)))
-            n_realloc, first = n_realloc + 1, True
-            continue  # rerun the chunk for the whole batch from its start states
-        if fr is not None:
-            host = jax.device_get(fr)
-            ok = np.asarray(host.status) == 0
-            for k in np.nonzero(active)[0]:
-                for f in range(ok.shape[0]):
-                    if ok[f, k]:
-                        frames[k].append(jax.tree_util.tree_map(lambda a: a[f, k], host))
-        states, fresh = new, False
-        e = np.asarray(ke(states))
-        t_now = np.asarray(states.t, float)
-        for k in np.nonzero(active)[0]:
-            if codes[k]:
-                failed[k] = True
-                fs = int(np.asarray(states.fail_step)[k])
-                messages[k] = (f"member {k} stopped at step {fs} (t = {fs * dts[k]:.6g}): "
-                               f"{describe_status(int(codes[k]))}")
-                continue
-            times[k].append(float(t_now[k]))
-            energies[k].append(float(e[k]))
-            if tol is not None:
-                rate = _energy_rate(times[k], energies[k], steady_chunks)
-                if rate is not None and rate < tol[k] and t_now[k] >= t_min[k]:
-                    steady[k] = True
-                    messages[k] = f"steady state at t = {t_now[k]:.6g} (|dE/dt|/E = {rate:.3g})"
-        bar.update(chunk_steps)
-    bar.close()
-    steps = np.asarray(states.step)
-    members = []
-    for k in range(b):
-        msg = messages[k] or f"completed to t = {float(np.asarray(states.t)[k]):.6g}"
-        members.append({"status": int(np.asarray(states.status)[k]), "failed": bool(failed[k]),
-                        "steady": bool(steady[k]), "message": msg, "n_steps": int(steps[k]),
-                        "t": float(np.asarray(states.t)[k])})
-    final = jax.tree_util.tree_map(lambda a: np.asarray(a)[:b], jax.device_get(states))
-    return SweepResult(states=final, scene=scene, members=members, frames=frames[:b],
-                       times=times[:b], kinetic_energy=energies[:b], compile_s=compile_s,
-                       run_s=run_s, timed_steps=timed, n_devices=n_dev,
-                       n_reallocations=n_realloc)

@@ -39,9 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..physics.corrections import smoothing_length_from_density, smoothing_length_rate
 from . import neighbours as nbl
 from .core import Params, Scene, State, Status
-from .corrections import smoothing_length_from_density, smoothing_length_rate
 from .rates import evaluate_rates, wall_velocity
 
 __all__ = ["make_step", "drift", "complete", "evaluate_rates", "stable_dt", "wall_velocity",

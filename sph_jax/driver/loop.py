@@ -1,0 +1,221 @@
+"""The host loop: one rollout or a batch of them, in chunks, to an end time or a steady state.
+
+``drive`` is the only host loop of the package; ``run`` (one member, ``simulate``) and
+``run_sweep`` (a batch, ``engine.batch.sweep``) are thin wrappers that say how a chunk is
+advanced. Per chunk it
+
+1. advances every active member by the same number of steps (cut to what the member with
+   the most steps left still needs),
+2. on a buffer overflow (``core.OVERFLOW``) of a member that has no other problem, grows
+   the buffers (``engine.capacity.grow_buffers``) and reruns the chunk from its start
+   states (a recompile); a member with any other status bit has failed: it is frozen at its
+   last good step, and its message names the step, the time and the cause,
+3. keeps the frames (``keep``) and hands them, with the kinetic energy and the steady-state
+   test's verdict, to the ``sink`` (``driver.output``), which streams them to disk,
+4. stops a member at its end time or when its steady-state test (``driver.steady``) passes.
+
+Ctrl-C (``KeyboardInterrupt``) between chunks ends the loop: the sink is told, and
+``RunInterrupted`` (a ``KeyboardInterrupt``) is raised with the partial result attached.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+from ..engine.capacity import grow_buffers
+from ..engine.core import OVERFLOW, describe_status
+from .output import ChunkReport, NullSink
+from .steady import energy_rate
+
+__all__ = ["drive", "Members", "Outcome", "RunInterrupted"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; ``result`` holds what was computed (frames, energies, last state)."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+@dataclasses.dataclass
+class Members:
+    """Per-member run settings (arrays of length B, the padded batch size).
+
+    ``stop_step``: steps to run (rounded up to a multiple of ``save_every``); ``dt`` [s];
+    ``t_min`` [s]: earliest steady stop; ``steady_tol`` [1/s] or None: steady when the
+    kinetic energy's window-mean rate |dE/dt| / E falls below it; ``real``: how many of
+    the B members are real (the rest pad the batch to a multiple of the device count).
+    """
+
+    stop_step: np.ndarray
+    dt: np.ndarray
+    t_min: np.ndarray
+    steady_tol: np.ndarray | None
+    steady_chunks: int
+    real: int
+
+
+@dataclasses.dataclass
+class Outcome:
+    """What ``drive`` returns, per member (lists of length ``real``) and for the batch."""
+
+    states: object  # batched final states (device arrays), frozen at the last good step
+    scene: object
+    frames: list
+    times: list
+    energies: list
+    steady: np.ndarray
+    failed: np.ndarray
+    messages: list
+    compile_s: float
+    run_s: float
+    timed_steps: int
+    n_reallocations: int
+    interrupted: bool = False
+
+
+def kinetic_energies(scene, states) -> np.ndarray:
+    """0.5 sum m |v|^2 of each member's fluid, in float64 on the host: ``(B,)`` [J]."""
+    nf = scene.n_fluid
+    m = np.asarray(states.m, np.float64)[:, :nf]
+    v = np.asarray(states.v, np.float64)[:, :nf]
+    return 0.5 * np.sum(m * np.sum(v * v, axis=-1), axis=-1)
+
+
+def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: int,
+          save_every: int | None, single: bool, progress: bool = True,
+          max_reallocations: int = 5, sink=None, keep: float | None = None) -> Outcome:
+    """Run the batched ``states`` with ``advance(scene, states, active, n, fresh)``.
+
+    ``advance`` returns ``(new_states, frames)`` with a leading member axis (frames:
+    ``(n_frames, B, ...)`` or ``None``). ``keep``: keep in memory only the frames of the
+    last ``keep`` seconds of each member (default: all). ``single`` only changes the wording
+    of the messages. Returns an ``Outcome``; raises ``RunInterrupted`` on Ctrl-C.
+    """
+    sink = NullSink() if sink is None else sink
+    bp, b = len(members.dt), members.real
+    done = np.zeros(bp, np.int64)
+    steady, failed = np.zeros(bp, bool), np.zeros(bp, bool)
+    messages = [""] * bp
+    frames = [[] for _ in range(bp)]
+    times = [[] for _ in range(bp)]
+    energies = [[] for _ in range(bp)]
+    compile_s = run_s = 0.0
+    timed = n_realloc = 0
+    first = fresh = True
+    bar = _progress(int(members.stop_step[:b].max()), progress)
+    interrupted = False
+
+    def outcome():
+        return Outcome(states=states, scene=scene, frames=frames[:b], times=times[:b],
+                       energies=energies[:b], steady=steady[:b],
+                       failed=failed[:b], messages=messages[:b], compile_s=compile_s,
+                       run_s=run_s, timed_steps=timed, n_reallocations=n_realloc,
+                       interrupted=interrupted)
+
+    try:
+        while True:
+            active = (done < members.stop_step) & ~steady & ~failed
+            active[b:] = False
+            if not active.any():
+                break
+            k = int(min(chunk_steps, np.max((members.stop_step - done)[active])))
+            t0 = time.perf_counter()
+            new, fr = advance(scene, states, active, k, fresh)
+            new = jax.block_until_ready(new)
+            elapsed = time.perf_counter() - t0
+            if first:
+                compile_s, first = elapsed, False
+            else:
+                run_s, timed = run_s + elapsed, timed + k
+            codes = np.where(active, np.asarray(new.status), 0).astype(np.int64)
+            grow = (codes & int(OVERFLOW)).astype(bool) & ~(codes & ~int(OVERFLOW)).astype(bool)
+            if grow.any() and n_realloc < max_reallocations:
+                code = int(np.bitwise_or.reduce(codes[grow]))
+                x0 = np.asarray(states.x)[int(np.argmax(grow))]
+                scene = grow_buffers(scene, code, x0)
+                n_realloc, first = n_realloc + 1, True  # a new scene recompiles
+                continue  # rerun the chunk for the whole batch from its start states
+            host = None if fr is None else jax.device_get(fr)
+            states, fresh = new, False
+            e = kinetic_energies(scene, states)
+            t_now = np.asarray(states.t, float)
+            fail_steps, steps = np.asarray(states.fail_step), np.asarray(states.step)
+            for m in np.nonzero(active)[0]:
+                new_frames = []
+                if host is not None:
+                    ok = np.asarray(host.status)[:, m] == 0
+                    new_frames = [jax.tree_util.tree_map(lambda a, f=f: a[f, m], host)
+                                  for f in np.nonzero(ok)[0]]
+                frames[m].extend(new_frames)
+                if keep is not None:
+                    frames[m] = [f for f in frames[m] if float(f.t) >= t_now[m] - keep]
+                if codes[m]:
+                    failed[m] = True
+                    messages[m] = _failure(m, codes[m], int(fail_steps[m]), members.dt[m],
+                                           single, n_realloc if grow[m] else None)
+                else:
+                    done[m] += k
+                    times[m].append(float(t_now[m]))
+                    energies[m].append(float(e[m]))
+                    if members.steady_tol is not None:
+                        rate = energy_rate(times[m], energies[m], members.steady_chunks)
+                        if rate is not None and rate < members.steady_tol[m] \
+                                and t_now[m] >= members.t_min[m]:
+                            steady[m] = True
+                            messages[m] = (f"steady state at t = {t_now[m]:.6g} "
+                                           f"(|dE/dt|/E = {rate:.3g})")
+                sink.on_chunk(ChunkReport(member=int(m), frames=new_frames,
+                                          t=float(t_now[m]), energy=float(e[m]),
+                                          n_steps=int(steps[m]), failed=bool(failed[m]),
+                                          steady=bool(steady[m]), message=messages[m]))
+            bar.update(k)
+    except KeyboardInterrupt as exc:
+        interrupted = True
+        bar.close()
+        steps, t = np.asarray(states.step), np.asarray(states.t, float)
+        where = ", ".join(f"step {int(steps[m])} (t = {t[m]:.6g})" for m in range(b))
+        for m in range(b):
+            if not (failed[m] or steady[m]):
+                messages[m] = f"interrupted (Ctrl-C) after {where}"
+        raise RunInterrupted(f"interrupted (Ctrl-C) after {where}", outcome()) from exc
+    bar.close()
+    return outcome()
+
+
+def _failure(m, code, fail_step, dt, single, reallocations) -> str:
+    """The message of a failed member: step, time, cause."""
+    who = "run" if single else f"member {m}"
+    extra = (f" (the buffers still overflow after {reallocations} reallocations)"
+             if reallocations is not None else "")
+    return (f"{who} stopped at step {fail_step} (t = {fail_step * dt:.6g}): "
+            f"{describe_status(code)}{extra}")
+
+
+def steps_for(t_end, dt, save_every) -> int:
+    """Steps to reach ``t_end`` at ``dt``, rounded up to a multiple of ``save_every``."""
+    n = int(math.ceil(t_end / dt - 1e-9))
+    return n if save_every is None else int(math.ceil(n / save_every)) * save_every
+
+
+class _NoBar:
+    def update(self, k):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total, enabled):
+    if not enabled:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="step", mininterval=1.0)

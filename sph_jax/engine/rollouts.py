@@ -1,0 +1,174 @@
+"""Rollouts: the pure, differentiable ``simulate`` (one ``lax.scan``) and ``relax``.
+
+``simulate`` is jit-able, differentiable and vmappable in ``Params``; it builds the
+neighbour list from the state, scans ``n_steps`` steps and returns the final
+state and (optionally) frames every ``save_every`` steps. Run-time problems are
+reported in ``State.status`` / ``State.fail_step`` and the state is frozen at the
+last good step; nothing is raised inside the scan.
+
+The host loop around it (chunks, progress, reallocation, blow-up and steady-state
+stops, streaming output) is ``sph_jax.driver``; buffer sizing for a direct
+``simulate`` is ``engine.capacity.fit_capacity``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..physics.corrections import smoothing_length_from_density
+from . import neighbours as nbl
+from .core import Params, Scene, State
+from .rates import evaluate_rates
+from .step import make_step
+
+__all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps", "CHECKPOINTS"]
+
+
+def initialise(scene: Scene, state: State, params: Params):
+    """Build the neighbour list and evaluate densities and rates at ``state``.
+
+    A variable smoothing length starts from ``Params.h`` (thesis 5.2) or from
+    the initial density (5.1); walls keep ``Params.h``.
+    """
+    nf = scene.n_fluid
+    if scene.smoothing_length != "constant":
+        h = jnp.full_like(state.rho, params.h)
+        if scene.smoothing_length == "density":
+            h = h.at[:nf].set(smoothing_length_from_density(params.h, params.rho0,
+                                                            state.rho[:nf], scene.dim))
+        state = eqx.tree_at(lambda s: s.h, state, h)
+    nl = nbl.build(scene, state.x)
+    return evaluate_rates(scene, state, nl, params, state.rho[:nf], kick=0.0), nl
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
+                                             "checkpoint", "fresh"))
+def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
+             save_every: int | None = None, save_fn: Callable | None = None,
+             checkpoint: bool = False, fresh: bool = True):
+    """Advance ``state`` by ``n_steps`` steps.
+
+    Args:
+      scene: static scene (hashable; a change recompiles).
+      state: initial ``State``.
+      params: traced ``Params`` (differentiate / vmap here).
+      n_steps: number of steps (static).
+      save_every: save a frame every this many steps (``n_steps`` must be a
+        multiple); ``None`` saves nothing.
+      save_fn: ``f(state) -> pytree`` stored per frame (default: the whole state).
+      checkpoint: memory of reverse mode. ``False`` / ``None``: store every step's
+        residuals (fastest, memory O(n_steps x step)); ``True`` / ``"step"``:
+        ``jax.checkpoint`` on the step (stores one carry per step, recomputes the
+        step's internals); ``"nested"``: additionally a two-level scan of
+        ~sqrt(n_steps) checkpointed chunks (stores ~2 sqrt(n_steps) carries,
+        about one more forward pass of work). Forward mode (``jax.jvp``) needs
+        none of them. Frames (``save_every``) use the per-step choice only.
+      fresh: re-evaluate densities and rates at the start (needed when ``state``
+        was made by hand or ``params`` changed); keep True unless continuing.
+
+    Returns:
+      ``(final_state, frames)``; ``frames`` is ``None`` or the stacked ``save_fn``
+      outputs with a leading axis of ``n_steps // save_every``.
+    """
+    if checkpoint not in CHECKPOINTS:
+        raise ValueError(f"checkpoint must be one of {CHECKPOINTS}, got checkpoint={checkpoint!r}")
+    step = make_step(scene)
+    if checkpoint:
+        step = jax.checkpoint(step)
+    if fresh:
+        carry = initialise(scene, state, params)
+    else:
+        carry = (state, nbl.build(scene, state.x))
+
+    if checkpoint == "nested" and save_every is None:
+        (final, _), _ = nested_scan_steps(lambda c: step(c, params), carry, n_steps)
+        return final, None
+    (final, _), frames = scan_steps(lambda c: step(c, params), carry, n_steps,
+                                    save_every, save_fn)
+    return final, frames
+
+
+CHECKPOINTS = (False, True, None, "step", "nested")
+
+
+def nested_scan_steps(step, carry, n_steps: int):
+    """``carry = step(carry)`` ``n_steps`` times as ~sqrt(n) checkpointed chunks.
+
+    Reverse mode stores the carry at each chunk boundary and recomputes one
+    chunk at a time (two-level checkpointing, Griewank & Walther 2000 ch. 12):
+    memory ~ (n / k + k) carries for chunks of k = ceil(sqrt(n)) steps.
+    Returns ``(final_carry, None)``.
+    """
+    k = max(1, int(math.ceil(math.sqrt(n_steps))))
+    n_outer, rest = divmod(n_steps, k)
+
+    def body(c, _):
+        return step(c), None
+
+    @jax.checkpoint
+    def chunk(c):
+        return jax.lax.scan(body, c, None, length=k)[0]
+
+    carry, _ = jax.lax.scan(lambda c, _: (chunk(c), None), carry, None, length=n_outer)
+    if rest:
+        carry, _ = jax.lax.scan(body, carry, None, length=rest)
+    return carry, None
+
+
+def scan_steps(step, carry, n_steps: int, save_every: int | None, save_fn=None):
+    """``lax.scan`` of ``carry = step(carry)`` over ``n_steps`` steps.
+
+    With ``save_every``, an outer scan stores ``save_fn(carry[0])`` (default: the
+    state itself) every ``save_every`` steps (jax-cfd's ``trajectory`` of
+    ``repeated``). Returns ``(final_carry, frames or None)``.
+    """
+    def body(c, _):
+        return step(c), None
+
+    if save_every is None:
+        final, _ = jax.lax.scan(body, carry, None, length=n_steps)
+        return final, None
+    if save_every < 1 or n_steps % save_every:
+        raise ValueError(
+            f"save_every must divide n_steps, got save_every={save_every}, n_steps={n_steps}"
+        )
+    fn = save_fn if save_fn is not None else (lambda s: s)
+
+    def outer(c, _):
+        c, _ = jax.lax.scan(body, c, None, length=save_every)
+        return c, fn(c[0])
+
+    return jax.lax.scan(outer, carry, None, length=n_steps // save_every)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps"))
+def relax(scene: Scene, state: State, params: Params, n_steps: int) -> State:
+    """Relax fluid positions towards a uniform, isotropic distribution.
+
+    Runs the step with the fluid velocity reset to zero after every step
+    (a damped, first-order descent driven by the pressure and background-
+    pressure forces of the transport-velocity formulation). A perfect lattice
+    is a poor start for strongly straining flows: a uniformly strained lattice
+    feels no background-pressure correction (sum_j grad W_ij = 0 by symmetry)
+    and eventually buckles. Returns the relaxed state with zero fluid velocity.
+    """
+    nf = scene.n_fluid
+    step = make_step(scene)
+
+    def still(s):
+        z = s.v.at[:nf].set(0.0)  # keep the rates: they drive the next shift
+        return eqx.tree_at(lambda q: (q.v, q.vt), s, (z, z))
+
+    def damped(c):
+        s, nl = step(c, params)
+        return still(s), nl
+
+    (final, _), _ = scan_steps(damped, initialise(scene, still(state), params), n_steps, None)
+    return eqx.tree_at(lambda q: (q.t, q.step), final,
+                       (jnp.zeros_like(final.t), jnp.zeros_like(final.step)))

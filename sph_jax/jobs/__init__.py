@@ -1,0 +1,11 @@
+"""The jobs layer: how to run each case properly, one module per case.
+
+``base`` (``Plan``, ``execute``: build, plan, take over the run directory, record, run,
+analyse, write; ``load`` for reruns), ``sweep`` (several jobs of one case in batched runs),
+``cavity`` (the lid-driven cavity at any Re).
+"""
+
+from . import base, cavity, sweep
+from .base import JOBS, execute, load
+
+__all__ = ["base", "cavity", "sweep", "JOBS", "execute", "load"]

@@ -1,0 +1,281 @@
+"""The lid-driven cavity, run properly at any Reynolds number: the one place for its run rules.
+
+``sph-jax cavity``, ``sph-jax sweep``, ``sph-jax report``, ``sph-jax bench``, ``sph-jax stress``,
+the examples and the notebooks all take their rules from here, so that the same case gives
+the same answer everywhere.
+
+Rules (``CavityJob.plan``; the case itself is ``cases.cavity.setup``):
+
+* Re = 0 (Stokes flow) runs at Re = 1e-3 (``STOKES_RE``): inertia is 1e-3 of the viscous
+  force, far below the discretisation error; Stokes symmetry puts the vortex centre at 0.5.
+* Time unit T = min(L/U, L^2/nu) = (L/U) min(1, Re): the advective time, or below Re = 1 the
+  diffusion time. The slowest Stokes mode of the square decays as exp(-52.3 nu t / L^2) (the
+  clamped-plate buckling eigenvalue 5.30 pi^2), so Stokes flow is steady to 1e-4 after
+  0.18 L^2/nu. ``--t-end`` and ``--t-min`` are in units of T.
+* Run length (``run_times``): for Re >= 1, t_end = min(40, 2 Re + 1) T and
+  t_min = min(10, max(3, Re / 2)) T; below Re = 1, 0.6 T and 0.4 T (Stokes flow is steady to
+  1e-7 by 0.3 T). The floor of 3 L/U: at Re = 1 (nx = 50) the kinetic energy was steady by
+  t = 0.9 but the vortex centre was still moving (x_c = 0.482 there, 0.497 over t = 1.5-3).
+* Steady state: the window-mean kinetic energy (windows of 3 chunks) changes by less than
+  1 % per T. Chunks are min(1, t_end / 20) T, frames every tenth of a chunk.
+* Profiles are averaged over the last min(5 T, t_end / 2) of the run.
+* Per-regime options of the modern scheme (``regime_options``): no transport velocity below
+  Re = 1 (its background pressure rho0 c0^2 with the viscous-limited c0 only adds error there).
+* Precision: ``dtype``, float32 for the modern scheme (as on accelerators), float64 for the
+  thesis's (its SI units need it). A float32 job in a process with x64 enabled runs on
+  float32 copies of the set-up, so a job gives the same numbers in every process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from ..analysis import io, plotting
+from ..analysis.cavity import analyse_cavity
+from ..cases import cavity
+from ..driver.steady import energy_rate
+from .base import Job, Plan, cast, execute, register
+from .sweep import run_jobs
+
+__all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "regime_options",
+           "time_unit", "run", "sweep", "sweep_table"]
+
+STOKES_RE = 1e-3
+DTYPES = ("float32", "float64")
+
+
+def run_times(re: float) -> tuple[float, float]:
+    """(t_end, t_min) in units of T (module docstring)."""
+    if re < 1:
+        return 0.6, 0.4
+    return min(40.0, 2.0 * re + 1.0), min(10.0, max(3.0, 0.5 * re))
+
+
+def regime_options(re: float, scheme: str) -> dict:
+    """Scene options of ``scheme`` at ``re`` (run Re): the modern scheme drops the transport
+    velocity below Re = 1.
+
+    The transport-velocity formulation (Adami et al. 2013) keeps particles ordered under
+    advection. Below Re = 1 the flow is steady (0.3 L^2 / nu) before a particle has travelled
+    0.3 Re L, so the lattice stays ordered without it, and its background pressure
+    p_b = rho0 c0^2, with the viscous-limited c0 ~ 2 nu / h, only adds error. Measured at
+    nx = 30, Re = 0.01: psi_min -0.109 with it, -0.0997 without (Stokes: -0.1000); nx = 50,
+    Re = 0.1: x_c 0.482 with it, 0.495 without (Stokes symmetry: 0.5). At Re = 1 it is still
+    needed: without it fluid crossed the lid surface at t = 0.8 L/U (nx = 30).
+    """
+    return {"transport_velocity": False} if scheme == "modern" and re < 1 else {}
+
+
+def time_unit(re: float, length: float = 1.0, lid_velocity: float = 1.0) -> float:
+    """T = min(L/U, L^2/nu) = (L/U) min(1, Re) [s]."""
+    return length / lid_velocity * min(1.0, re)
+
+
+@dataclasses.dataclass(frozen=True)
+class CavitySettings:
+    """What defines a cavity run (all plain values: ``run.json`` stores them).
+
+    re: Reynolds number (0: Stokes flow, run at ``STOKES_RE``); nx: particles per side
+    (None: 50 modern, 40 thesis); scheme: "modern" or "thesis"; dtype: "float32" or
+    "float64" (None: float32 modern, float64 thesis, whose SI units need it); t_end, t_min: run
+    length and earliest steady stop in units of T (None: ``run_times``); steady_tol: per T;
+    average_time: averaging window in T; options: ``cases.cavity.setup`` options (kernel,
+    h_factor, c0_factor, any Scene field), over the regime's.
+    """
+
+    re: float = 100.0
+    nx: int | None = None
+    scheme: str = "modern"
+    dtype: str | None = None
+    t_end: float | None = None
+    t_min: float | None = None
+    steady_tol: float = 0.01
+    average_time: float = 5.0
+    options: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if not (isinstance(self.re, (int, float)) and np.isfinite(self.re) and self.re >= 0):
+            raise ValueError(f"re must be a finite number >= 0 (0 for Stokes flow), "
+                             f"got re={self.re!r}")
+        if self.dtype not in DTYPES + (None,):
+            raise ValueError(f"dtype must be one of {list(DTYPES)} or None (the scheme's), got "
+                             f"dtype={self.dtype!r}")
+        for name in ("t_end", "t_min"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0 (in units of T), got {name}={v!r}")
+        for name in ("steady_tol", "average_time"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {name}={v!r}")
+
+    @property
+    def run_re(self) -> float:
+        return max(float(self.re), STOKES_RE)
+
+    @property
+    def precision(self) -> str:
+        """The dtype the job runs in."""
+        if self.dtype is not None:
+            return self.dtype
+        return "float64" if self.scheme == "thesis" else "float32"
+
+
+@register
+class CavityJob(Job):
+    """The lid-driven cavity to steady state (module docstring for the rules)."""
+
+    name = "cavity"
+    Settings = CavitySettings
+    outputs = ("final_state.npz", "centrelines.csv", "centrelines.png", "flow.png",
+               "kinetic_energy.png")
+
+    def build(self):
+        s = self.settings
+        if s.precision == "float64" and not jax.config.jax_enable_x64:
+            jax.config.update("jax_enable_x64", True)
+        options = {**regime_options(s.run_re, s.scheme), **s.options}
+        scene, state, params = cavity.setup(re=s.run_re, nx=s.nx, scheme=s.scheme, **options)
+        if s.precision == "float32" and jax.config.jax_enable_x64:
+            state, params = cast(state, "float32"), cast(params, "float32")
+        return scene, state, params
+
+    def plan(self, scene, params) -> Plan:
+        s = self.settings
+        length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+        t_unit = time_unit(s.run_re, length, lid)
+        t_end_d, t_min_d = run_times(s.run_re)
+        t_end = t_end_d if s.t_end is None else s.t_end
+        t_min = t_min_d if s.t_min is None else s.t_min
+        dt = float(params.dt)
+        # chunks of one T, or t_end / 20 for short runs: the steady test needs 6 chunks
+        chunk = max(10, int(round(min(1.0, t_end / 20) * t_unit / dt / 10)) * 10)
+        return Plan(time_unit=t_unit, t_end=t_end * t_unit, t_min=t_min * t_unit,
+                    chunk_steps=chunk, save_every=chunk // 10,
+                    steady_tol=s.steady_tol / t_unit, average=s.average_time * t_unit,
+                    unit_name="L/U" if s.run_re >= 1 else "L^2/nu")
+
+    def describe(self, scene, params) -> str:
+        s = self.settings
+        nx = int(round(scene.n_fluid ** 0.5))
+        return (f"cavity Re = {s.re:g}, nx = {nx}, scheme {s.scheme}: {scene.n_fluid} fluid + "
+                f"{scene.n_wall + scene.n_moving} wall particles, dt = {float(params.dt):.4g}, "
+                f"kernel {scene.kernel}, h = {float(params.h):.4g}, c0 = {float(params.c0):.4g}")
+
+    def header(self, scene, params, plan) -> dict:
+        s = self.settings
+        return {**super().header(scene, params, plan), "re": s.re, "run_re": s.run_re,
+                "nx": int(round(scene.n_fluid ** 0.5)), "scheme": s.scheme,
+                "kernel": scene.kernel, "c0": float(params.c0),
+                "time_unit": plan.time_unit, "time_unit_name": plan.unit_name}
+
+    def averaged_frames(self, result, plan) -> list:
+        """The frames of the last min(average, t / 2) of the run (the final state if none)."""
+        t_last = float(result.state.t)
+        window = min(plan.average, 0.5 * t_last)
+        return [f for f in result.frames if float(f.t) >= t_last - window] or [result.state]
+
+    def analyse(self, result, scene, params, plan) -> dict:
+        length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+        frames = self.averaged_frames(result, plan)
+        a = analyse_cavity(result.scene, frames, params, re=self.settings.re, length=length,
+                           lid_velocity=lid)
+        summary = {"averaged_frames": len(frames), "average_time": self.settings.average_time,
+                   "final_energy_rate": _final_rate(result, plan),
+                   "vortex_centre": list(a["vortex_centre"]), "psi_min": a["psi_min"],
+                   "errors": a["errors"]}
+        return {"summary": summary, "analysis": a}
+
+    def write(self, out, result, analysis, scene, params, plan) -> None:
+        length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+        nx = int(round(scene.n_fluid ** 0.5))
+        io.save_final_state(out.file("final_state.npz"), result.state, h=float(params.h),
+                            dx=length / nx, length=length, lid_velocity=lid, re=self.settings.re)
+        plotting.plot_kinetic_energy(out.file("kinetic_energy.png"),
+                                     np.asarray(result.times) / plan.time_unit,
+                                     result.kinetic_energy, unit=plan.unit_name)
+        if analysis is None:
+            return
+        a = analysis["analysis"]
+        io.write_centrelines_csv(out.file("centrelines.csv"), a)
+        plotting.plot_centrelines(out.file("centrelines.png"), a, re=self.settings.re)
+        plotting.plot_flow(out.file("flow.png"), a)
+
+    def report(self, s: dict) -> None:
+        _print_table(s)
+        if s["status"] == "completed" and self.settings.t_end is None:
+            print(f"warning: not steady by t_end = {s['plan']['t_end']:g} {s['time_unit_name']}"
+                  f" (final |dE/dt|/E = {s['final_energy_rate']} per T); the profiles may "
+                  "still change: rerun with a larger --t-end")
+
+
+def _final_rate(result, plan):
+    """|dE/dt| / E per T between the last two windows of the steady test."""
+    rate = energy_rate(result.times, result.kinetic_energy, plan.steady_chunks)
+    return None if rate is None else rate * plan.time_unit
+
+
+def _print_table(s):
+    e = s["errors"]
+    print(f"\n{'quantity':<28}{'value':>12}")
+    print(f"{'-' * 40}")
+    rows = [("vortex centre x", s["vortex_centre"][0]), ("vortex centre y", s["vortex_centre"][1]),
+            ("psi_min", s["psi_min"])]
+    rows += [(k, v) for k, v in e.items() if isinstance(v, float)]
+    rows += [("steps", s["n_steps"]), ("t_end", s["t_end"]), ("compile s", s["compile_s"]),
+             ("run s", s["run_s"]), ("steps/s", s["steps_per_s"]),
+             ("particle-steps/s", s["particle_steps_per_s"])]
+    for k, v in rows:
+        print(f"{k:<28}{v:>12.5g}")
+
+
+def run(out=None, *, force=False, vtk=False, progress=True, **settings) -> dict:
+    """``CavityJob(**settings)`` executed into ``out`` (``jobs.base.execute``): the summary."""
+    return execute(CavityJob(**settings), out, force=force, vtk=vtk, progress=progress)
+
+
+def sweep(res, *, nx=40, out=None, scheme="modern", dtype="float32", t_end=None, t_min=None,
+          mode=None, force=False, progress=True, log=print, **options) -> dict:
+    """The cavity at several Reynolds numbers in batched runs (``jobs.sweep.run_jobs``), each
+    member by ``CavityJob``'s rules; writes the members' run directories ``re<Re>/``,
+    ``sweep.json``, ``sweep_table.md`` and ``centrelines.png``. Returns the combined dict."""
+    jobs = [CavityJob(re=float(re), nx=nx, scheme=scheme, dtype=dtype, t_end=t_end,
+                      t_min=t_min, options=dict(options)) for re in res]
+    names = [f"re{float(re):g}" for re in res]
+    combined = run_jobs(jobs, out, names=names, mode=mode, force=force, progress=progress,
+                        log=log)
+    table = sweep_table(combined["members"])
+    if out is not None:
+        with open(f"{out}/sweep_table.md", "w") as fh:
+            fh.write(table)
+        done = [(a, re) for a, re in zip(combined["analyses"], res) if a is not None]
+        if done:
+            plotting.plot_sweep_centrelines(f"{out}/centrelines.png", [a for a, _ in done],
+                                            [re for _, re in done])
+    log(table)
+    for m in combined["members"]:
+        if m.get("status") not in ("steady", "completed"):
+            log(f"Re = {m['re']:g}: {m.get('status')}: {m.get('message', '')}")
+    return combined
+
+
+def sweep_table(members) -> str:
+    """Markdown table of a cavity sweep's member summaries."""
+    lines = ["| Re | c0 | dt | steps | t_end | status | x_c | y_c | psi_min | ghia u RMS | "
+             "ghia v RMS | botella u RMS | botella v RMS |", "|" + "---|" * 13]
+    for w in members:
+        if "vortex_centre" not in w:
+            lines.append(f"| {w.get('re', float('nan')):g} | - | - | {w.get('n_steps', '-')} | "
+                         f"- | {w.get('status')} | - | - | - | - | - | - | - |")
+            continue
+        e = w["errors"]
+        cells = [f"{e[k]:.4f}" if k in e else "-" for k in
+                 ("ghia_u_rms", "ghia_v_rms", "botella_u_rms", "botella_v_rms")]
+        lines.append(f"| {w['re']:g} | {w['c0']:.3g} | {w['dt']:.3g} | {w['n_steps']} | "
+                     f"{w['t_end']:.4g} | {w['status']} | {w['vortex_centre'][0]:.4f} | "
+                     f"{w['vortex_centre'][1]:.4f} | {w['psi_min']:.5f} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

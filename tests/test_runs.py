@@ -1,0 +1,106 @@
+"""How a run ends: a failure exits non-zero with its cause, Ctrl-C keeps what was computed,
+a rerun into the same directory never mixes two runs' files, and ``--from`` reruns a run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sph_jax.cli import main
+from sph_jax.driver import read_frames
+
+
+def _summary(d):
+    return json.loads((d / "summary.json").read_text())
+
+
+def test_a_failing_run_exits_non_zero_with_step_and_cause(tmp_path, capsys):
+    out = tmp_path / "fail"
+    rc = main(["cavity", "--c0-factor", "2", "--nx", "10", "--t-end", "5", "--out", str(out),
+               "--no-progress"])
+    assert rc == 1
+    s = _summary(out)
+    assert s["status"] == "failed" and s["failed"] and not s["partial"]
+    assert "stopped at step" in s["message"] and "wall" in s["message"], s["message"]
+    assert s["n_steps"] > 0 and "vortex_centre" not in s  # no analysis of a failed run
+    assert "stopped at step" in capsys.readouterr().out
+    energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(energy) >= 1 and (out / "final_state.npz").exists()
+    z = np.load(out / "final_state.npz")  # the last good state, with the cause's bits
+    assert z["status"] & 16 and int(z["step"]) == s["n_steps"]  # Status.ESCAPED
+
+
+def test_ctrl_c_keeps_frames_energies_and_a_partial_summary(tmp_path):
+    out = tmp_path / "long"
+    env = dict(os.environ, JAX_ENABLE_X64="0")
+    p = subprocess.Popen([sys.executable, "-m", "sph_jax.cli", "cavity", "--nx", "10",
+                          "--t-end", "1000", "--out", str(out), "--no-progress"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((out / "frames").glob("chunk_*.npz"))) < 2:
+        assert p.poll() is None, p.stdout.read()
+        time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    text = p.communicate(timeout=300)[0]
+    assert p.returncode == 130, text
+    s = _summary(out)
+    assert s["status"] == "interrupted" and s["partial"], s
+    assert "interrupted" in s["message"] and s["n_steps"] > 0
+    frames = read_frames(out)
+    assert len(frames["t"]) >= 10 and np.all(np.diff(frames["t"]) > 0)
+    assert frames["x"].shape[1:] == (s["n_fluid"] + s["n_wall"], 2)
+    energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(energy) >= 2 and energy[-1, 0] <= s["t_end"] + 1e-6
+    assert (out / "kinetic_energy.png").exists() and (out / "final_state.npz").exists()
+    assert (out / "run.json").exists()
+
+
+def _files(d):
+    return sorted(str(p.relative_to(d)) for p in d.rglob("*") if p.is_file())
+
+
+def test_a_rerun_into_the_same_directory_refuses_or_replaces_it_whole(tmp_path, capsys):
+    out = tmp_path / "cav"
+    base = ["cavity", "--re", "100", "--nx", "10", "--out", str(out), "--no-progress"]
+    assert main(base + ["--t-end", "1", "--t-min", "0.5", "--vtk"]) == 0
+    first = _files(out)
+    n_vtu = len([f for f in first if f.endswith(".vtu")])
+    assert n_vtu > 10 and "vtk/frame.pvd" in first
+    pvd = (out / "vtk" / "frame.pvd").read_text()
+    assert pvd.count("<DataSet") == n_vtu  # the series lists every file it wrote
+    capsys.readouterr()
+    assert main(base + ["--t-end", "0.5"]) == 2  # not empty: refused, nothing touched
+    assert "not empty" in capsys.readouterr().err and _files(out) == first
+    (out / "notes.txt").write_text("mine")  # a file the runs did not write stays
+    assert main(base + ["--t-end", "0.3", "--t-min", "0.2", "--force"]) == 0
+    second = _files(out)
+    assert not any(f.startswith("vtk/") for f in second)  # no stale series of the first run
+    assert "notes.txt" in second
+    frames, s = read_frames(out), _summary(out)
+    assert frames["t"].max() == pytest.approx(s["t_end"]) and s["t_end"] < 0.35
+    assert len(frames["t"]) < n_vtu and s["plan"]["t_end"] == 0.3
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["settings"]["t_end"] == 0.3
+
+
+def test_from_dir_reruns_the_recorded_run(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["cavity", "--re", "50", "--nx", "10", "--t-end", "0.6", "--t-min", "0.3",
+                 "--out", str(a), "--no-progress"]) == 0
+    rec = json.loads((a / "run.json").read_text())
+    for key in ("settings", "scene", "params", "plan", "package", "jax", "dtype"):
+        assert key in rec, key
+    assert rec["jax"]["device"] and rec["package"]["sph_jax"]
+    assert main(["cavity", "--from", str(a), "--out", str(b), "--no-progress"]) == 0
+    sa, sb = _summary(a), _summary(b)
+    assert sb["settings"] == sa["settings"] and sb["n_steps"] == sa["n_steps"]
+    assert sb["vortex_centre"] == sa["vortex_centre"]  # same process, same program: bitwise
+    assert (a / "centrelines.csv").read_text() == (b / "centrelines.csv").read_text()
+    with pytest.raises(SystemExit):
+        main(["cavity", "--from"])
+    assert main(["cavity", "--from", str(a), "--re", "10", "--out", str(tmp_path / "c")]) == 2
