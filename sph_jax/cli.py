@@ -1,5 +1,6 @@
-"""Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR`` (also ``sweep``, ``report``,
-``bench``, ``stress``). Argument parsing only: the run rules are the jobs' (``sph_jax.jobs``).
+"""Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR`` (also ``taylor-green``,
+``poiseuille``, ``sweep``, ``report``, ``bench``, ``stress``). Argument parsing only: the run
+rules are the jobs' (``sph_jax.jobs``); every case takes ``--from DIR`` to rerun a run.
 
 Exit codes: 0 the run finished (steady, or at its end time), 1 it failed (the message names
 the step and the cause; ``summary.json`` has them), 2 bad input (an argument out of range, an
@@ -33,50 +34,109 @@ def _cavity_parser(sub):
                    "rule, sph_jax.jobs.cavity)")
     c.add_argument("--t-min", type=float, default=None,
                    help="earliest steady stop, in units of T (default: the job's rule)")
-    c.add_argument("--steady-tol", type=float, default=None,
-                   help="steady when the window-mean kinetic energy changes by less than this "
-                   "per T (default 0.01)")
+    c.add_argument("--window", type=float, default=None,
+                   help="the steady test's window W, in T (default sqrt(Re) L/U, "
+                   "0.1 L^2/nu below Re = 1)")
+    c.add_argument("--energy-tol", type=float, default=None,
+                   help="steady when the mean kinetic energy of two windows differs by less "
+                   "than this, relative (default 0.0025, x 50 / nx below nx = 50)")
+    c.add_argument("--profile-tol", type=float, default=None,
+                   help="... and the mean centreline profiles by less than this, in U "
+                   "(default 0.005, x 50 / nx below nx = 50)")
     c.add_argument("--average-time", type=float, default=None,
-                   help="window of saved frames averaged for the profiles, in T (default 5)")
+                   help="window of saved frames averaged for the results, in T (default 2 W)")
     c.add_argument("--x64", action="store_true", default=None, help="run in float64")
-    _run_options(c)
-    c.add_argument("--from", dest="from_dir", default=None, metavar="DIR",
-                   help="rerun the run recorded in DIR/run.json (its settings, Scene, Params)")
+    _run_options(c, rerun=True)
 
 
-def _run_options(p):
+def _taylor_green_parser(sub):
+    c = sub.add_parser("taylor-green", help="the decaying Taylor-Green vortex against its "
+                       "exact decay")
+    c.add_argument("--re", type=float, default=None, help="Reynolds number (default 100)")
+    c.add_argument("--nx", type=int, default=None, help="particles per side (default 50)")
+    c.add_argument("--t-end", type=float, default=None,
+                   help="run length in units of T = min(L/U, L^2/nu) (default 1)")
+    c.add_argument("--x64", action="store_true", default=None, help="run in float64")
+    c.add_argument("--out", default=None, help="output directory (default taylor_green_out)")
+    _run_options(c, rerun=True)
+
+
+def _poiseuille_parser(sub):
+    c = sub.add_parser("poiseuille", help="Poiseuille start-up against the series solution")
+    c.add_argument("--nx", type=int, default=None, help="particles across (default 20)")
+    c.add_argument("--nu", type=float, default=None, help="viscosity (default 1)")
+    c.add_argument("--t-end", type=float, default=None,
+                   help="run length in units of T = W^2/nu (default 1)")
+    c.add_argument("--x64", action="store_true", default=None, help="run in float64")
+    c.add_argument("--out", default=None, help="output directory (default poiseuille_out)")
+    _run_options(c, rerun=True)
+
+
+def _run_options(p, rerun=False):
     p.add_argument("--vtk", action="store_true", help="stream a ParaView series (vtk/frame.pvd)")
     p.add_argument("--force", action="store_true",
                    help="take over a non-empty output directory (its earlier run's files go)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if rerun:
+        p.add_argument("--from", dest="from_dir", default=None, metavar="DIR",
+                       help="rerun the run recorded in DIR/run.json (settings, Scene, Params)")
 
 
 def _cavity_settings(a) -> dict:
     options = {k: v for k, v in (("kernel", a.kernel), ("h_factor", a.h_factor),
                                  ("c0_factor", a.c0_factor)) if v is not None}
     given = {k: v for k, v in (("re", a.re), ("nx", a.nx), ("scheme", a.scheme),
-                               ("t_end", a.t_end), ("t_min", a.t_min),
-                               ("steady_tol", a.steady_tol), ("average_time", a.average_time),
+                               ("t_end", a.t_end), ("t_min", a.t_min), ("window", a.window),
+                               ("energy_rtol", a.energy_tol), ("profile_atol", a.profile_tol),
+                               ("average_time", a.average_time),
                                ("dtype", "float64" if a.x64 else None)) if v is not None}
     return {**given, **({"options": options} if options else {})}
 
 
-def _cavity(a) -> int:
-    from .jobs import base, cavity
+def _execute(a, name, job_class, settings) -> int:
+    """Run a job from its settings, or (``--from DIR``) the one DIR/run.json records."""
+    from .jobs import base
 
-    settings = _cavity_settings(a)
     rerun = None
     if a.from_dir is not None:
         if settings:
             raise ValueError(f"--from {a.from_dir} takes the case from its run.json; drop "
                              f"{sorted(settings)}")
         job, rerun = base.load(a.from_dir)
+        if job.name != job_class.name:
+            raise ValueError(f"--from {a.from_dir} holds a {job.name!r} run, not a "
+                             f"{job_class.name!r} one")
         out = a.out or a.from_dir.rstrip("/") + "_rerun"
     else:
-        job, out = cavity.CavityJob(**settings), a.out or "cavity_out"
+        job, out = job_class(**settings), a.out or f"{name}_out"
     s = base.execute(job, out, force=a.force, vtk=a.vtk, progress=not a.no_progress,
                      rerun=rerun)
     return base.exit_code(s)
+
+
+def _given(a, names) -> dict:
+    out = {k: getattr(a, k) for k in names if getattr(a, k) is not None}
+    if getattr(a, "x64", None):
+        out["dtype"] = "float64"
+    return out
+
+
+def _cavity(a) -> int:
+    from .jobs.cavity import CavityJob
+
+    return _execute(a, "cavity", CavityJob, _cavity_settings(a))
+
+
+def _taylor_green(a) -> int:
+    from .jobs.taylor_green import TaylorGreenJob
+
+    return _execute(a, "taylor_green", TaylorGreenJob, _given(a, ("re", "nx", "t_end")))
+
+
+def _poiseuille(a) -> int:
+    from .jobs.poiseuille import PoiseuilleJob
+
+    return _execute(a, "poiseuille", PoiseuilleJob, _given(a, ("nx", "nu", "t_end")))
 
 
 def _sweep(a) -> int:
@@ -132,6 +192,8 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sph-jax", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
     _cavity_parser(sub)
+    _taylor_green_parser(sub)
+    _poiseuille_parser(sub)
     w = sub.add_parser("sweep", help="the cavity at several Reynolds numbers in batched runs")
     w.add_argument("--re", type=float, nargs="+", default=[0.1, 1.0, 10.0, 100.0])
     w.add_argument("--nx", type=int, default=40)
@@ -176,7 +238,8 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-COMMANDS = {"cavity": _cavity, "sweep": _sweep, "report": _report, "bench": _bench,
+COMMANDS = {"cavity": _cavity, "taylor-green": _taylor_green, "poiseuille": _poiseuille,
+            "sweep": _sweep, "report": _report, "bench": _bench,
             "stress": _stress}
 
 

@@ -8,7 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_centrelines", "plot_flow", "plot_kinetic_energy"]
+__all__ = ["plot_centrelines", "plot_flow", "plot_kinetic_energy", "plot_sweep_centrelines",
+           "plot_decay", "plot_profile", "finish"]
 
 
 def plot_centrelines(path, analysis, *, re, label="sph_jax"):
@@ -89,3 +90,22 @@ def finish(fig, axes, path, *, dpi=120, fontsize=None):
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
+
+
+def plot_decay(path, t, exact, measures, *, re):
+    """Decay of a Taylor-Green vortex's amplitude against exp(-8 pi^2 t / Re)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.semilogy(t, exact, "k-", label="exact exp(-8 pi^2 t / Re)")
+    for (name, v), mk in zip(measures.items(), ("o", "s", "^")):
+        ax.semilogy(t, v, mk, mfc="none", ms=4, label=name)
+    ax.set(xlabel="t U / L", ylabel="amplitude / U", title=f"Taylor-Green, Re = {re:g}")
+    finish(fig, [ax], path, fontsize=8)
+
+
+def plot_profile(path, y, u, u_exact, *, t):
+    """A channel's velocity profile (particles) against the exact one."""
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.plot(u, y, ".", ms=3, label="particles")
+    ax.plot(u_exact, y, "k-", label="series solution")
+    ax.set(xlabel="u", ylabel="y", title=f"Poiseuille at t = {t:.4g}")
+    finish(fig, [ax], path)

@@ -31,7 +31,6 @@ import numpy as np
 from ..engine.capacity import grow_buffers
 from ..engine.core import OVERFLOW, describe_status
 from .output import ChunkReport, NullSink
-from .steady import energy_rate
 
 __all__ = ["drive", "Members", "Outcome", "RunInterrupted"]
 
@@ -49,17 +48,17 @@ class Members:
     """Per-member run settings (arrays of length B, the padded batch size).
 
     ``stop_step``: steps to run (rounded up to a multiple of ``save_every``); ``dt`` [s];
-    ``t_min`` [s]: earliest steady stop; ``steady_tol`` [1/s] or None: steady when the
-    kinetic energy's window-mean rate |dE/dt| / E falls below it; ``real``: how many of
-    the B members are real (the rest pad the batch to a multiple of the device count).
+    ``steady``: a ``steady.SteadyTest`` or ``None`` per member; ``monitor``:
+    ``monitor(member, states) -> (len(states), P)`` array, the profile the steady test
+    watches besides the kinetic energy (``None``: energy only); ``real``: how many of the
+    B members are real (the rest pad the batch to a multiple of the device count).
     """
 
     stop_step: np.ndarray
     dt: np.ndarray
-    t_min: np.ndarray
-    steady_tol: np.ndarray | None
-    steady_chunks: int
+    steady: list
     real: int
+    monitor: Callable | None = None
 
 
 @dataclasses.dataclass
@@ -69,11 +68,12 @@ class Outcome:
     states: object  # batched final states (device arrays), frozen at the last good step
     scene: object
     frames: list
-    times: list
-    energies: list
+    times: list     # per member: the time of each record (saved frame, or chunk end)
+    energies: list  # per member: the kinetic energy of each record
     steady: np.ndarray
     failed: np.ndarray
     messages: list
+    verdicts: list  # per member: the last steady-state verdict (``steady.Verdict`` or None)
     compile_s: float
     run_s: float
     timed_steps: int
@@ -82,11 +82,15 @@ class Outcome:
 
 
 def kinetic_energies(scene, states) -> np.ndarray:
-    """0.5 sum m |v|^2 of each member's fluid, in float64 on the host: ``(B,)`` [J]."""
+    """0.5 sum m |v|^2 of each state's fluid (leading axis), in float64 on the host [J]."""
     nf = scene.n_fluid
     m = np.asarray(states.m, np.float64)[:, :nf]
     v = np.asarray(states.v, np.float64)[:, :nf]
     return 0.5 * np.sum(m * np.sum(v * v, axis=-1), axis=-1)
+
+
+def _stack(frames):
+    return jax.tree_util.tree_map(lambda *a: np.stack(a), *frames)
 
 
 def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: int,
@@ -107,6 +111,9 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
     frames = [[] for _ in range(bp)]
     times = [[] for _ in range(bp)]
     energies = [[] for _ in range(bp)]
+    profiles = [[] for _ in range(bp)]
+    verdicts = [None] * bp
+    t_start = np.asarray(states.t, float)
     compile_s = run_s = 0.0
     timed = n_realloc = 0
     first = fresh = True
@@ -116,7 +123,8 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
     def outcome():
         return Outcome(states=states, scene=scene, frames=frames[:b], times=times[:b],
                        energies=energies[:b], steady=steady[:b],
-                       failed=failed[:b], messages=messages[:b], compile_s=compile_s,
+                       failed=failed[:b], messages=messages[:b], verdicts=verdicts[:b],
+                       compile_s=compile_s,
                        run_s=run_s, timed_steps=timed, n_reallocations=n_realloc,
                        interrupted=interrupted)
 
@@ -145,7 +153,6 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                 continue  # rerun the chunk for the whole batch from its start states
             host = None if fr is None else jax.device_get(fr)
             states, fresh = new, False
-            e = kinetic_energies(scene, states)
             t_now = np.asarray(states.t, float)
             fail_steps, steps = np.asarray(states.fail_step), np.asarray(states.step)
             for m in np.nonzero(active)[0]:
@@ -157,23 +164,34 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                 frames[m].extend(new_frames)
                 if keep is not None:
                     frames[m] = [f for f in frames[m] if float(f.t) >= t_now[m] - keep]
+                # records: every saved frame, or the chunk's end state when none is saved
+                recs = new_frames if host is not None else (
+                    [] if codes[m] else [jax.tree_util.tree_map(lambda a: np.asarray(a[m]),
+                                                                states)])
+                new_t, new_e = [], []
+                if recs:
+                    new_t = [float(f.t) for f in recs]
+                    new_e = kinetic_energies(scene, _stack(recs)).tolist()
+                    times[m] += new_t
+                    energies[m] += new_e
+                    if members.monitor is not None and members.steady[m] is not None:
+                        profiles[m] += list(np.asarray(members.monitor(int(m), recs)))
                 if codes[m]:
                     failed[m] = True
                     messages[m] = _failure(m, codes[m], int(fail_steps[m]), members.dt[m],
                                            single, n_realloc if grow[m] else None)
                 else:
                     done[m] += k
-                    times[m].append(float(t_now[m]))
-                    energies[m].append(float(e[m]))
-                    if members.steady_tol is not None:
-                        rate = energy_rate(times[m], energies[m], members.steady_chunks)
-                        if rate is not None and rate < members.steady_tol[m] \
-                                and t_now[m] >= members.t_min[m]:
-                            steady[m] = True
-                            messages[m] = (f"steady state at t = {t_now[m]:.6g} "
-                                           f"(|dE/dt|/E = {rate:.3g})")
-                sink.on_chunk(ChunkReport(member=int(m), frames=new_frames,
-                                          t=float(t_now[m]), energy=float(e[m]),
+                    test = members.steady[m]
+                    verdict = None if test is None else test.check(
+                        times[m], energies[m], profiles[m] if profiles[m] else None,
+                        t_start=t_start[m])
+                    verdicts[m] = verdict if verdict is not None else verdicts[m]
+                    if verdict is not None and verdict.passed:
+                        steady[m] = True
+                        messages[m] = verdict.message()
+                sink.on_chunk(ChunkReport(member=int(m), frames=new_frames, times=new_t,
+                                          energies=new_e, t=float(t_now[m]),
                                           n_steps=int(steps[m]), failed=bool(failed[m]),
                                           steady=bool(steady[m]), message=messages[m]))
             bar.update(k)

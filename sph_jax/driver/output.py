@@ -7,7 +7,7 @@ a chunk. A sink is any object with ``on_chunk(report)``: ``NullSink`` drops them
     DIR/run.json            what reproduces the run (written before it starts, by the job)
     DIR/summary.json        rewritten after every chunk ("partial": true, "status": "running"),
                             then the final summary ("partial": false) or the failure's
-    DIR/energy.csv          t, kinetic energy, steps: one line per chunk
+    DIR/energy.csv          t, kinetic energy: one line per saved frame
     DIR/frames/particles.npz, frames/chunk_NNNNN.npz
                             mass and kind once; each chunk's frames stacked (t, step, x, v,
                             rho, p), every file written whole (a temporary file, then renamed)
@@ -38,13 +38,15 @@ STREAMED = ("run.json", "summary.json", "energy.csv", "frames", "vtk")
 @dataclasses.dataclass
 class ChunkReport:
     """After a chunk: ``member`` (index in the batch), its new ``frames`` (host states),
-    time ``t`` [s], kinetic ``energy`` [J], ``n_steps`` done, ``failed`` / ``steady`` and the
-    run's ``message`` so far."""
+    the ``times`` [s] and kinetic ``energies`` [J] of its new records (one per frame), the
+    time ``t`` [s] and ``n_steps`` reached, ``failed`` / ``steady`` and the run's
+    ``message`` so far."""
 
     member: int
     frames: list
+    times: list
+    energies: list
     t: float
-    energy: float
     n_steps: int
     failed: bool
     steady: bool
@@ -143,8 +145,8 @@ class RunDirectory:
         new = not (self.path / "energy.csv").exists()
         with open(self.path / "energy.csv", "a") as fh:
             if new:
-                fh.write("t,kinetic_energy,n_steps\n")
-            fh.write(f"{report.t:.9g},{report.energy:.9g},{report.n_steps}\n")
+                fh.write("t,kinetic_energy\n")
+            fh.writelines(f"{t:.9g},{e:.9g}\n" for t, e in zip(report.times, report.energies))
         status = "failed" if report.failed else ("steady" if report.steady else "running")
         self.write_summary({"partial": True, "status": status, "t_end": report.t,
                             "n_steps": report.n_steps, "message": report.message})

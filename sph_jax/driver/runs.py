@@ -20,6 +20,7 @@ from ..engine.core import Params, Scene, SimulationError, State
 from ..engine.rollouts import simulate
 from ..engine.validation import check_inputs, check_time_step
 from .loop import Members, RunInterrupted, drive, steps_for
+from .steady import SteadyTest
 
 __all__ = ["run", "RunResult", "run_sweep", "SweepResult", "SimulationError", "RunInterrupted"]
 
@@ -31,10 +32,12 @@ class RunResult:
     Attributes:
       state: last good state; scene: the scene actually used (capacities may
       have grown); frames: list of saved states (host numpy pytrees; with ``keep``
-      only those of the last ``keep`` seconds); times, kinetic_energy: per chunk;
+      only those of the last ``keep`` seconds); times, kinetic_energy: per record
+      (every saved frame, or every chunk's end when no frame is saved);
       n_steps: steps done; steady: whether the steady-state criterion was met;
       failed / message: the cause and step; compile_s, run_s: wall time of the
-      first compile and of the run after it; interrupted: stopped by Ctrl-C.
+      first compile and of the run after it; interrupted: stopped by Ctrl-C;
+      steady_check: the last steady-state verdict (``steady.Verdict`` as a dict, or None).
     """
 
     state: State
@@ -51,6 +54,7 @@ class RunResult:
     timed_steps: int = 0
     n_reallocations: int = 0
     interrupted: bool = False
+    steady_check: dict | None = None
 
     @property
     def steps_per_s(self) -> float:
@@ -65,6 +69,18 @@ def _check_chunks(chunk_steps, save_every):
         raise ValueError(f"save_every={save_every} must divide chunk_steps={chunk_steps}")
 
 
+def _steady_test(steady, steady_tol, steady_chunks, t_min, chunk_time):
+    """The member's ``SteadyTest``: ``steady`` itself, or the one ``steady_tol`` [1/s] asks
+    for: windows of ``steady_chunks`` chunks whose mean energy changes by less than
+    ``steady_tol`` times the window (a rate |dE/dt| / E)."""
+    if steady is not None:
+        return steady if t_min <= steady.t_min else dataclasses.replace(steady, t_min=t_min)
+    if steady_tol is None or not np.isfinite(steady_tol):
+        return None
+    window = steady_chunks * chunk_time
+    return SteadyTest(window=window, energy_rtol=float(steady_tol) * window, t_min=t_min)
+
+
 def _u_max(state, params) -> float:
     return max(float(np.max(np.abs(np.asarray(params.lid_velocity)))),
                float(jnp.max(jnp.abs(state.v))))
@@ -73,14 +89,16 @@ def _u_max(state, params) -> float:
 def run(scene: Scene, state: State, params: Params, *, t_end: float | None = None,
         n_steps: int | None = None, chunk_steps: int = 500, save_every: int | None = None,
         steady_tol: float | None = None, steady_chunks: int = 3, t_min: float = 0.0,
-        progress: bool = True, throw: bool = False, max_reallocations: int = 5,
-        sink=None, keep: float | None = None) -> RunResult:
+        steady: SteadyTest | None = None, monitor=None, progress: bool = True,
+        throw: bool = False, max_reallocations: int = 5, sink=None,
+        keep: float | None = None) -> RunResult:
     """Run ``state`` in chunks of ``chunk_steps`` until ``t_end`` [s] or ``n_steps``.
 
-    Steady state: after each chunk the relative rate of change of the kinetic
-    energy between the means of the last ``steady_chunks`` chunks and of the
-    ``steady_chunks`` before them, |dE/dt| / E [1/s], is compared with
-    ``steady_tol``; below it (and t >= ``t_min``) the run stops.
+    Steady state (``driver.steady``): after each chunk, ``steady`` (a ``SteadyTest``)
+    compares the mean kinetic energy (and the mean of ``monitor(0, states)``, a profile
+    per saved state) over its last two windows; ``steady_tol`` [1/s] is the short form:
+    windows of ``steady_chunks`` chunks whose mean energy changes by less than
+    ``steady_tol`` x window. No stop before ``t_min``.
 
     Frames (every ``save_every`` steps, which must divide ``chunk_steps``; the
     step count is rounded up to a multiple of it) are kept up to a failure
@@ -99,10 +117,9 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     total = n_steps if n_steps is not None else steps_for(t_end, dt, None)
     if save_every is not None:  # every chunk, the last included, then saves its frames
         total = -(-total // save_every) * save_every
-    members = Members(stop_step=np.array([total]), dt=np.array([dt]),
-                      t_min=np.array([t_min], float),
-                      steady_tol=None if steady_tol is None else np.array([steady_tol], float),
-                      steady_chunks=steady_chunks, real=1)
+    test = _steady_test(steady, steady_tol, steady_chunks, t_min, chunk_steps * dt)
+    members = Members(stop_step=np.array([total]), dt=np.array([dt]), steady=[test], real=1,
+                      monitor=monitor)
 
     def advance(sc, states, active, k, fresh):
         s = jax.tree_util.tree_map(lambda a: a[0], states)
@@ -131,7 +148,12 @@ def _run_result(out) -> RunResult:
                      steady=bool(out.steady[0]), failed=bool(out.failed[0]),
                      message=out.messages[0] or "completed", compile_s=out.compile_s,
                      run_s=out.run_s, timed_steps=out.timed_steps,
-                     n_reallocations=out.n_reallocations, interrupted=out.interrupted)
+                     n_reallocations=out.n_reallocations, interrupted=out.interrupted,
+                     steady_check=_verdict(out.verdicts[0]))
+
+
+def _verdict(v):
+    return None if v is None else dataclasses.asdict(v)
 
 
 @dataclasses.dataclass
@@ -142,7 +164,7 @@ class SweepResult:
       states: final states, leading batch axis (frozen at the last good step).
       scene: scene actually used (capacities may have grown).
       members: per member: ``status``, ``failed``, ``steady``, ``message``,
-        ``n_steps``, ``t``.
+        ``n_steps``, ``t``, ``steady_check`` (the last steady-state verdict).
       frames: per member, a list of saved single states (while it was active).
       times, kinetic_energy: per member, per chunk.
       compile_s, run_s, timed_steps, n_devices, n_reallocations, interrupted.
@@ -171,12 +193,14 @@ def _shard(tree, sharding):
 
 def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_steps: int = 500,
               save_every: int | None = None, steady_tol=None, steady_chunks: int = 3,
-              t_min=0.0, devices=None, mode: str | None = None, progress: bool = True,
-              max_reallocations: int = 5, sink=None, keep: float | None = None) -> SweepResult:
+              t_min=0.0, steady=None, monitor=None, devices=None, mode: str | None = None,
+              progress: bool = True, max_reallocations: int = 5, sink=None,
+              keep: float | None = None) -> SweepResult:
     """Run every member of a batch to its ``t_end`` [s] or steady state.
 
-    ``t_end``, ``t_min`` and ``steady_tol`` are scalars or ``(B,)`` arrays (per
-    member: a low-Re member settles on its own, much shorter, time scale).
+    ``t_end``, ``t_min`` and ``steady_tol`` are scalars or ``(B,)`` arrays, ``steady``
+    one ``SteadyTest`` or a list of them (per member: a low-Re member settles on its own,
+    much shorter, time scale); ``monitor(k, states)``: member ``k``'s watched profile.
     ``state`` is one start shared by all members or a batch of them. The batch
     axis is sharded over ``devices`` (default: all visible devices) and padded
     with inactive copies to a multiple of the device count. ``mode``: as in
@@ -198,12 +222,18 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
     params_p = jax.tree_util.tree_map(lambda a: a[idx], params_batch)
     dts = np.asarray(params_p.dt, float)
     t_end = np.broadcast_to(np.asarray(t_end, float), (b,))[idx]
-    tol = None if steady_tol is None else np.broadcast_to(np.asarray(steady_tol, float),
-                                                          (b,))[idx]
+    t_min = np.broadcast_to(np.asarray(t_min, float), (b,))[idx]
+    tols = [None] * (b + pad) if steady_tol is None else \
+        np.broadcast_to(np.asarray(steady_tol, float), (b,))[idx]
+    tests = steady if isinstance(steady, (list, tuple)) else [steady] * b
+    if len(tests) != b:
+        raise ValueError(f"steady must be one SteadyTest or one per member ({b}), got "
+                         f"{len(tests)}")
+    tests = [_steady_test(tests[i], tols[k], steady_chunks, t_min[k], chunk_steps * dts[k])
+             for k, i in enumerate(idx)]
     members = Members(stop_step=np.array([steps_for(t, d, save_every)
                                           for t, d in zip(t_end, dts)]),
-                      dt=dts, t_min=np.broadcast_to(np.asarray(t_min, float), (b,))[idx],
-                      steady_tol=tol, steady_chunks=steady_chunks, real=b)
+                      dt=dts, steady=tests, real=b, monitor=monitor)
     mesh = Mesh(np.array(devices), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     states = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b + pad,) + a.shape), state) \
@@ -235,7 +265,8 @@ def _sweep_result(out, b, n_dev) -> SweepResult:
         members.append({"status": int(final.status[k]), "failed": bool(out.failed[k]),
                         "steady": bool(out.steady[k]),
                         "message": out.messages[k] or f"completed to t = {t:.6g}",
-                        "n_steps": int(final.step[k]), "t": t})
+                        "n_steps": int(final.step[k]), "t": t,
+                        "steady_check": _verdict(out.verdicts[k])})
     return SweepResult(states=final, scene=out.scene, members=members, frames=out.frames,
                        times=out.times, kinetic_energy=out.energies, compile_s=out.compile_s,
                        run_s=out.run_s, timed_steps=out.timed_steps, n_devices=n_dev,

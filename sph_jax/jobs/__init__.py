@@ -2,10 +2,11 @@
 
 ``base`` (``Plan``, ``execute``: build, plan, take over the run directory, record, run,
 analyse, write; ``load`` for reruns), ``sweep`` (several jobs of one case in batched runs),
-``cavity`` (the lid-driven cavity at any Re).
+``cavity`` (the lid-driven cavity at any Re), ``taylor_green`` (the decaying vortex),
+``poiseuille`` (channel start-up).
 """
 
-from . import base, cavity, sweep
+from . import base, cavity, poiseuille, sweep, taylor_green
 from .base import JOBS, execute, load
 
-__all__ = ["base", "cavity", "sweep", "JOBS", "execute", "load"]
+__all__ = ["base", "cavity", "poiseuille", "sweep", "taylor_green", "JOBS", "execute", "load"]

@@ -34,6 +34,7 @@ import jax
 import numpy as np
 
 from ..driver import RunDirectory, RunInterrupted, run
+from ..driver.steady import SteadyTest
 from ..engine.core import Params, Scene
 
 __all__ = ["Plan", "Job", "execute", "run_job", "Finished", "prepare", "finish", "Prepared",
@@ -55,9 +56,9 @@ class Plan:
 
     time_unit: the case's time scale T [s]; t_end: longest run [s]; t_min: earliest steady
     stop [s]; chunk_steps, save_every: steps per host chunk and per saved frame;
-    steady_tol: steady when the window-mean kinetic energy changes by less than this per
-    second (``None``: no steady test); steady_chunks: chunks per window; average: the last
-    ``average`` seconds of frames are averaged for the profiles (at most half the run).
+    steady: the steady-state test (``driver.steady.SteadyTest``, ``None``: run to t_end);
+    average: the last ``average`` seconds of frames are averaged for the results (at most
+    half the run).
     """
 
     time_unit: float
@@ -65,19 +66,19 @@ class Plan:
     t_min: float
     chunk_steps: int
     save_every: int | None
-    steady_tol: float | None
+    steady: SteadyTest | None
     average: float
-    steady_chunks: int = 3
     unit_name: str = "L/U"
 
     def in_units(self) -> dict:
         """The plan with its times in units of T (what a user reads)."""
-        t = self.time_unit
+        t, st = self.time_unit, self.steady
+        steady = None if st is None else {"window": st.window / t,
+                                          "energy_rtol": st.energy_rtol,
+                                          "profile_atol": st.profile_atol}
         return {"time_unit": t, "unit": self.unit_name, "t_end": self.t_end / t,
-                "t_min": self.t_min / t, "average": self.average / t,
-                "steady_tol": None if self.steady_tol is None else self.steady_tol * t,
-                "steady_chunks": self.steady_chunks, "chunk_steps": self.chunk_steps,
-                "save_every": self.save_every}
+                "t_min": self.t_min / t, "average": self.average / t, "steady": steady,
+                "chunk_steps": self.chunk_steps, "save_every": self.save_every}
 
 
 class Job:
@@ -107,6 +108,11 @@ class Job:
                 "dt": float(params.dt),
                 "n_fluid": scene.n_fluid, "n_wall": scene.n - scene.n_fluid,
                 "plan": plan.in_units()}
+
+    def monitor(self, scene, params):
+        """``f(states) -> (len(states), P)``: the profile the steady test watches besides the
+        kinetic energy (``None``: energy only)."""
+        return None
 
     def analyse(self, result, scene, params, plan) -> dict:
         """Summary fields computed from a finished run (``result``: ``driver.RunResult``)."""
@@ -268,7 +274,7 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
                "compile_note": "wall time of the first chunk, compilation included",
                "run_s": result.run_s, "steps_per_s": result.steps_per_s,
                "particle_steps_per_s": result.steps_per_s * p.scene.n,
-               "n_reallocations": result.n_reallocations,
+               "n_reallocations": result.n_reallocations, "steady_check": result.steady_check,
                "dtype": str(np.asarray(result.state.x).dtype)}
     analysis = None
     if status in ("steady", "completed"):
@@ -299,11 +305,12 @@ def run_job(job: Job, out=None, *, force: bool = False, vtk: bool = False,
     log(job.describe(p.scene, p.params))
     interrupted = False
     try:
+        watch = job.monitor(p.scene, p.params)
         result = run(p.scene, p.state, p.params, t_end=p.plan.t_end,
                      chunk_steps=p.plan.chunk_steps, save_every=p.plan.save_every,
-                     steady_tol=p.plan.steady_tol, steady_chunks=p.plan.steady_chunks,
-                     t_min=p.plan.t_min, progress=progress, sink=p.directory,
-                     keep=p.plan.average)
+                     steady=p.plan.steady, t_min=p.plan.t_min, progress=progress,
+                     monitor=None if watch is None else (lambda k, states: watch(states)),
+                     sink=p.directory, keep=p.plan.average)
     except RunInterrupted as exc:
         result, interrupted = exc.result, True
     log(result.message)

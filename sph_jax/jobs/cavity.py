@@ -12,13 +12,36 @@ Rules (``CavityJob.plan``; the case itself is ``cases.cavity.setup``):
   diffusion time. The slowest Stokes mode of the square decays as exp(-52.3 nu t / L^2) (the
   clamped-plate buckling eigenvalue 5.30 pi^2), so Stokes flow is steady to 1e-4 after
   0.18 L^2/nu. ``--t-end`` and ``--t-min`` are in units of T.
-* Run length (``run_times``): for Re >= 1, t_end = min(40, 2 Re + 1) T and
-  t_min = min(10, max(3, Re / 2)) T; below Re = 1, 0.6 T and 0.4 T (Stokes flow is steady to
-  1e-7 by 0.3 T). The floor of 3 L/U: at Re = 1 (nx = 50) the kinetic energy was steady by
-  t = 0.9 but the vortex centre was still moving (x_c = 0.482 there, 0.497 over t = 1.5-3).
-* Steady state: the window-mean kinetic energy (windows of 3 chunks) changes by less than
-  1 % per T. Chunks are min(1, t_end / 20) T, frames every tenth of a chunk.
-* Profiles are averaged over the last min(5 T, t_end / 2) of the run.
+* Steady state (``driver.steady.SteadyTest``): the means over two consecutive windows of W
+  agree, the kinetic energy's to ``ENERGY_RTOL`` = 0.25 % and the centreline profiles'
+  (u on x = L/2 and v on y = L/2 at 101 points each, in units of U) to ``PROFILE_ATOL`` =
+  0.005 U at every point, both loosened by 50 / nx below nx = 50 (``tolerances``).
+  W = sqrt(Re) L/U (at least 1 L/U; 0.1 L^2/nu below Re = 1, where the slowest Stokes mode
+  decays in 0.019 L^2/nu), the spin-up time of the primary vortex, whose core is fed through
+  boundary layers of thickness L Re^(-1/2): the kinetic energy is within 1 % of its plateau
+  after 10, 22 and 31 L/U at Re = 100, 400 and 1000 (nx = 50). A fixed change per window
+  of that length is a rate tolerance that tightens as Re^(-1/2).
+  Why windows that long: particle noise keeps an SPH flow fluctuating about its steady state,
+  slowly too. At nx = 50 the mean kinetic energy over 10 L/U wanders by 0.16 % (Re = 100),
+  0.75 % (400) and 0.74 % (1000), so shorter windows pass by chance: at Re = 1000 a test
+  with W = 5 L/U stopped at t = 44 with a mean kinetic energy 1.8 % from that of a run
+  twice as long, and the old test (3-chunk windows, 1 % per L/U) stopped Re = 400 at 19 L/U
+  while the energy was still rising by 1 % per L/U. Over pairs of runs (t, 2 t) from long
+  runs, averages over 2 W agreed to 0.5 % in kinetic energy and 0.005 U in the profiles in
+  69 % and 94 % of the pairs at Re = 400 with W = 10 L/U, and 100 % with W = 15.
+  Why 50 / nx: the discretisation error falls as 1 / nx (u RMS against Ghia 0.0097, 0.0059,
+  0.0043 at nx = 30, 50, 80, Re = 100), and so does the noise (the 5 L/U window's profile
+  change 0.0096 at nx = 16, 0.0045 at nx = 50): a coarse run is not held to a time
+  convergence finer than its spatial error. Above nx = 50 the tolerances stay put, as the
+  noise falls more slowly than 1 / nx (x2.1 from nx = 16 to 50).
+* Run length (``run_times``): no stop before t_min = min(10, max(3, Re / 2)) T (the floor of
+  3 L/U: at Re = 1, nx = 50, the kinetic energy was steady by t = 0.9 but the vortex centre
+  still moved, x_c = 0.482 there and 0.497 over t = 1.5-3); the run gives up at
+  t_end = t_min + 8 W (90 L/U at Re = 100, 263 at Re = 1000) and says it is not steady.
+  Below Re = 1: t_min = 0.4 T, t_end = 0.6 T (Stokes flow is steady to 1e-7 by 0.3 T).
+  Chunks are min(1, t_end / 20) T, frames every tenth of a chunk.
+* Results (profiles, vortex centre, psi_min, mean kinetic energy) are averaged over the two
+  windows the steady test compared, the last 2 W of the run (at most half of it).
 * Per-regime options of the modern scheme (``regime_options``): no transport velocity below
   Re = 1 (its background pressure rho0 c0^2 with the viscous-limited c0 only adds error there).
 * Precision: ``dtype``, float32 for the modern scheme (as on accelerators), float64 for the
@@ -35,23 +58,42 @@ import numpy as np
 
 from ..analysis import io, plotting
 from ..analysis.cavity import analyse_cavity
+from ..analysis.interpolation import sampler
 from ..cases import cavity
-from ..driver.steady import energy_rate
+from ..driver.steady import SteadyTest
 from .base import Job, Plan, cast, execute, register
 from .sweep import run_jobs
 
-__all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "regime_options",
+__all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "steady_window",
+           "tolerances", "ENERGY_RTOL", "PROFILE_ATOL", "regime_options",
            "time_unit", "run", "sweep", "sweep_table"]
 
 STOKES_RE = 1e-3
 DTYPES = ("float32", "float64")
 
 
+ENERGY_RTOL = 0.0025
+PROFILE_ATOL = 0.005
+PROFILE_POINTS = 101
+
+
+def steady_window(re: float) -> float:
+    """W in units of T: sqrt(Re) L/U (at least 1), 0.1 L^2/nu below Re = 1."""
+    return 0.1 if re < 1 else max(1.0, float(np.sqrt(re)))
+
+
+def tolerances(nx: int) -> tuple[float, float]:
+    """(energy_rtol, profile_atol) of the steady test at ``nx`` particles per side."""
+    f = max(1.0, 50.0 / nx)
+    return ENERGY_RTOL * f, PROFILE_ATOL * f
+
+
 def run_times(re: float) -> tuple[float, float]:
     """(t_end, t_min) in units of T (module docstring)."""
     if re < 1:
         return 0.6, 0.4
-    return min(40.0, 2.0 * re + 1.0), min(10.0, max(3.0, 0.5 * re))
+    t_min = min(10.0, max(3.0, 0.5 * re))
+    return t_min + 8.0 * steady_window(re), t_min
 
 
 def regime_options(re: float, scheme: str) -> dict:
@@ -81,9 +123,11 @@ class CavitySettings:
     re: Reynolds number (0: Stokes flow, run at ``STOKES_RE``); nx: particles per side
     (None: 50 modern, 40 thesis); scheme: "modern" or "thesis"; dtype: "float32" or
     "float64" (None: float32 modern, float64 thesis, whose SI units need it); t_end, t_min: run
-    length and earliest steady stop in units of T (None: ``run_times``); steady_tol: per T;
-    average_time: averaging window in T; options: ``cases.cavity.setup`` options (kernel,
-    h_factor, c0_factor, any Scene field), over the regime's.
+    length and earliest steady stop in units of T (None: ``run_times``); window: the steady
+    test's window in T (None: ``steady_window``); energy_rtol, profile_atol: its
+    tolerances (None: ``tolerances(nx)``); average_time: averaging window in T (None: the
+    test's two windows); options: ``cases.cavity.setup`` options (kernel, h_factor,
+    c0_factor, any Scene field), over the regime's.
     """
 
     re: float = 100.0
@@ -92,8 +136,10 @@ class CavitySettings:
     dtype: str | None = None
     t_end: float | None = None
     t_min: float | None = None
-    steady_tol: float = 0.01
-    average_time: float = 5.0
+    window: float | None = None
+    energy_rtol: float | None = None
+    profile_atol: float | None = None
+    average_time: float | None = None
     options: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -103,14 +149,11 @@ class CavitySettings:
         if self.dtype not in DTYPES + (None,):
             raise ValueError(f"dtype must be one of {list(DTYPES)} or None (the scheme's), got "
                              f"dtype={self.dtype!r}")
-        for name in ("t_end", "t_min"):
+        for name in ("t_end", "t_min", "window", "average_time", "energy_rtol",
+                     "profile_atol"):
             v = getattr(self, name)
-            if v is not None and not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be > 0 (in units of T), got {name}={v!r}")
-        for name in ("steady_tol", "average_time"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be > 0, got {name}={v!r}")
+            if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a number > 0, got {name}={v!r}")
 
     @property
     def run_re(self) -> float:
@@ -151,12 +194,33 @@ class CavityJob(Job):
         t_end = t_end_d if s.t_end is None else s.t_end
         t_min = t_min_d if s.t_min is None else s.t_min
         dt = float(params.dt)
-        # chunks of one T, or t_end / 20 for short runs: the steady test needs 6 chunks
+        # chunks of one T, or t_end / 20 for short runs; frames every tenth of a chunk
         chunk = max(10, int(round(min(1.0, t_end / 20) * t_unit / dt / 10)) * 10)
+        window = (steady_window(s.run_re) if s.window is None else s.window) * t_unit
+        tol_e, tol_u = tolerances(int(round(scene.n_fluid ** 0.5)))
+        test = SteadyTest(window=window,
+                          energy_rtol=tol_e if s.energy_rtol is None else s.energy_rtol,
+                          profile_atol=tol_u if s.profile_atol is None else s.profile_atol,
+                          t_min=t_min * t_unit)
+        average = 2 * window if s.average_time is None else s.average_time * t_unit
         return Plan(time_unit=t_unit, t_end=t_end * t_unit, t_min=t_min * t_unit,
-                    chunk_steps=chunk, save_every=chunk // 10,
-                    steady_tol=s.steady_tol / t_unit, average=s.average_time * t_unit,
+                    chunk_steps=chunk, save_every=chunk // 10, steady=test, average=average,
                     unit_name="L/U" if s.run_re >= 1 else "L^2/nu")
+
+    def monitor(self, scene, params):
+        """u(y) on x = L/2 and v(x) on y = L/2 at ``PROFILE_POINTS`` each, in units of U."""
+        length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
+        s = np.linspace(0.0, length, PROFILE_POINTS)
+        half = np.full_like(s, 0.5 * length)
+        pts = np.concatenate([np.stack([half, s], 1), np.stack([s, half], 1)])
+        f = sampler(scene)
+
+        def watch(states):
+            v = [np.asarray(f(st, params, pts.astype(np.asarray(st.x).dtype))) for st in states]
+            return np.stack([np.concatenate([w[:PROFILE_POINTS, 0], w[PROFILE_POINTS:, 1]])
+                             for w in v]) / lid
+
+        return watch
 
     def describe(self, scene, params) -> str:
         s = self.settings
@@ -183,8 +247,12 @@ class CavityJob(Job):
         frames = self.averaged_frames(result, plan)
         a = analyse_cavity(result.scene, frames, params, re=self.settings.re, length=length,
                            lid_velocity=lid)
-        summary = {"averaged_frames": len(frames), "average_time": self.settings.average_time,
-                   "final_energy_rate": _final_rate(result, plan),
+        t = np.asarray(result.times)
+        e = np.asarray(result.kinetic_energy)[t >= float(frames[0].t)]
+        summary = {"averaged_frames": len(frames),
+                   "average_time": (float(result.state.t) - float(frames[0].t)) / plan.time_unit,
+                   "kinetic_energy_mean": float(e.mean()) if len(e) else None,
+                   "kinetic_energy_std": float(e.std()) if len(e) else None,
                    "vortex_centre": list(a["vortex_centre"]), "psi_min": a["psi_min"],
                    "errors": a["errors"]}
         return {"summary": summary, "analysis": a}
@@ -206,16 +274,12 @@ class CavityJob(Job):
 
     def report(self, s: dict) -> None:
         _print_table(s)
-        if s["status"] == "completed" and self.settings.t_end is None:
+        if s["status"] == "completed":
+            c = s.get("steady_check") or {}
             print(f"warning: not steady by t_end = {s['plan']['t_end']:g} {s['time_unit_name']}"
-                  f" (final |dE/dt|/E = {s['final_energy_rate']} per T); the profiles may "
-                  "still change: rerun with a larger --t-end")
-
-
-def _final_rate(result, plan):
-    """|dE/dt| / E per T between the last two windows of the steady test."""
-    rate = energy_rate(result.times, result.kinetic_energy, plan.steady_chunks)
-    return None if rate is None else rate * plan.time_unit
+                  f" (last windows: kinetic energy {c.get('energy_change')}, profiles "
+                  f"{c.get('profile_change')}); the results may still change: rerun with a "
+                  "larger --t-end")
 
 
 def _print_table(s):
@@ -225,7 +289,8 @@ def _print_table(s):
     rows = [("vortex centre x", s["vortex_centre"][0]), ("vortex centre y", s["vortex_centre"][1]),
             ("psi_min", s["psi_min"])]
     rows += [(k, v) for k, v in e.items() if isinstance(v, float)]
-    rows += [("steps", s["n_steps"]), ("t_end", s["t_end"]), ("compile s", s["compile_s"]),
+    rows += [("mean kinetic energy", s["kinetic_energy_mean"]),
+             ("steps", s["n_steps"]), ("t_end", s["t_end"]), ("compile s", s["compile_s"]),
              ("run s", s["run_s"]), ("steps/s", s["steps_per_s"]),
              ("particle-steps/s", s["particle_steps_per_s"])]
     for k, v in rows:

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from ..analysis import io
 from ..driver import MemberSinks, RunDirectory, RunInterrupted, RunResult, run_sweep
 from ..driver.output import NullSink
@@ -33,7 +31,7 @@ def member_result(r, k: int) -> RunResult:
                      n_steps=m["n_steps"], steady=m["steady"], failed=m["failed"],
                      message=m["message"], compile_s=r.compile_s, run_s=r.run_s,
                      timed_steps=r.timed_steps, n_reallocations=r.n_reallocations,
-                     interrupted=r.interrupted)
+                     interrupted=r.interrupted, steady_check=m["steady_check"])
 
 
 def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, progress=True,
@@ -68,14 +66,14 @@ def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, p
         log(f"batch of {len(ks)}: " + "; ".join(p.job.describe(p.scene, p.params) for p in ps)
             + f"; mode {mode}, chunks of {chunk} steps")
         sinks = MemberSinks([p.directory or NullSink() for p in ps])
-        tols = [p.plan.steady_tol for p in ps]
-        tols = None if all(t is None for t in tols) else [-np.inf if t is None else t for t in tols]
+        watches = [p.job.monitor(p.scene, p.params) for p in ps]
+        monitor = None if all(w is None for w in watches) else \
+            (lambda k, states: watches[k](states))
         try:
             r = run_sweep(scene, ps[0].state, params, t_end=[p.plan.t_end for p in ps],
-                          t_min=[p.plan.t_min for p in ps], steady_tol=tols,
-                          steady_chunks=ps[0].plan.steady_chunks, chunk_steps=chunk,
-                          save_every=save, mode=mode, progress=progress, sink=sinks,
-                          keep=max(p.plan.average for p in ps))
+                          t_min=[p.plan.t_min for p in ps], steady=[p.plan.steady for p in ps],
+                          monitor=monitor, chunk_steps=chunk, save_every=save, mode=mode,
+                          progress=progress, sink=sinks, keep=max(p.plan.average for p in ps))
         except RunInterrupted as exc:
             r, interrupted = exc.result, True
         batches.append({"members": [names[k] for k in ks], "chunk_steps": chunk,

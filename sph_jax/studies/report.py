@@ -40,7 +40,7 @@ import numpy as np
 from ..analysis.cavity import sample_centreline
 from ..analysis.references import SEED_RES, ghia, seed_centrelines, seed_vortex_centres
 from ..jobs.base import run_job
-from ..jobs.cavity import STOKES_RE, CavityJob, CavitySettings, regime_options, run_times
+from ..jobs.cavity import STOKES_RE, CavityJob, regime_options, run_times, steady_window
 from .report_write import write_report
 
 __all__ = ["REPORT_RES", "QUICK_RES", "SCHEMES", "run_settings", "run_case",
@@ -62,7 +62,7 @@ def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool =
     """One case of the report: the cavity job's settings and its rules, in units of T.
 
     Returns ``{"re", "run_re", "scheme", "nx", "options", "t_unit" (in L/U), "t_end",
-    "t_min", "average" (all three in t_unit), "steady_tol" (per t_unit), "job"}``; ``job``
+    "t_min", "window", "average" (all four in t_unit), "job"}``; ``job``
     holds the ``CavitySettings`` fields that differ from the job's own rules (only the
     lengths of a quick run).
     """
@@ -78,12 +78,11 @@ def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool =
     if quick:  # coarse and short: a smoke run of every code path, not a validation
         t_end, t_min = (min(t_end, 2.0), min(t_min, 1.0)) if run_re >= 1 else (0.15, 0.1)
         job = {"t_end": t_end, "t_min": t_min}
-    default = CavitySettings()
+    window = steady_window(run_re)
     return {"re": float(re), "run_re": run_re, "scheme": scheme, "nx": int(nx),
             "options": regime_options(run_re, scheme), "t_unit": min(1.0, run_re),
-            "t_end": t_end, "t_min": t_min,
-            "average": min(default.average_time, 0.5 * t_end),
-            "steady_tol": default.steady_tol, "job": job}
+            "t_end": t_end, "t_min": t_min, "window": window,
+            "average": min(2 * window, 0.5 * t_end), "job": job}
 
 
 def run_case(settings: dict, *, sampling: str = "sph", progress: bool = False) -> dict:

@@ -42,12 +42,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analysis.observables import kinetic_energy
-from ..cases import taylor_green
 from ..driver import run
 from ..engine import neighbours as nbl
 from ..engine.validation import TimeStepWarning
 from ..jobs.base import cast
 from ..jobs.cavity import CavityJob
+from ..jobs.taylor_green import TaylorGreenJob
 
 __all__ = ["StressRun", "stress_runs", "run_one", "stress_test", "wall_excursion", "DEFAULTS"]
 
@@ -116,9 +116,11 @@ def _setup(r: StressRun):
             state = eqx.tree_at(lambda s: s.x, state, jnp.asarray(x, state.x.dtype))
             scene = nbl.allocate(scene, x)
         return scene, state, params, t_unit
-    scene, state, params = taylor_green.setup(re=r.re, nx=r.nx, cfl=r.cfl,
-                                              perturbation=r.perturbation, relax_steps=200, **c0)
-    return scene, state, params, min(1.0, r.re)  # L = U = 1: min(L/U, L^2/nu)
+    job = TaylorGreenJob(re=r.re, nx=r.nx, dtype="float64",
+                         options={"cfl": r.cfl, "perturbation": r.perturbation,
+                                  "relax_steps": 200, **c0})
+    scene, state, params = job.build()
+    return scene, state, params, job.plan(scene, params).time_unit
 
 
 def wall_excursion(scene, frames) -> float:
@@ -157,7 +159,7 @@ def run_one(r: StressRun, *, max_steps: int = 20000) -> dict:
         bad = np.nonzero(energies > bound)[0]
         if len(bad):
             cause = f"kinetic-energy growth: {energies[bad[0]]:.3g} > {bound:.3g}"
-            step = int((bad[0] + 1) * chunk)
+            step = int(round(res.times[bad[0]] / float(params.dt)))
     return {**dataclasses.asdict(r), "stable": cause is None, "cause": cause, "step": step,
             "wall_excursion_dx": wall_excursion(scene, res.frames) * r.nx,
             "n_steps": n_steps, "t_end": n_steps * float(params.dt), "dt": float(params.dt),
