@@ -42,7 +42,9 @@ def test_run_settings_follow_the_documented_rules():
     assert s0["run_re"] == rp.STOKES_RE and s0["t_unit"] == rp.STOKES_RE
     assert (s0["t_end"], s0["t_min"], s0["nx"]) == (0.6, 0.4, 50)
     s100 = rp.run_settings(100.0, "thesis")
-    assert (s100["t_unit"], s100["t_end"], s100["t_min"], s100["nx"]) == (1.0, 40.0, 10.0, 40)
+    # the cavity job's rules: t_end = t_min + 8 W, W = sqrt(Re) L/U
+    assert (s100["t_unit"], s100["t_end"], s100["t_min"], s100["nx"]) == (1.0, 90.0, 10.0, 40)
+    assert s100["window"] == 10.0 and s100["job"] == {}
     assert rp.run_settings(10.0, "modern", quick=True)["nx"] == 12
     with pytest.raises(ValueError, match="scheme"):
         rp.run_settings(1.0, "sph")

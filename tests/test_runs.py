@@ -67,25 +67,25 @@ def _files(d):
 def test_a_rerun_into_the_same_directory_refuses_or_replaces_it_whole(tmp_path, capsys):
     out = tmp_path / "cav"
     base = ["cavity", "--re", "100", "--nx", "10", "--out", str(out), "--no-progress"]
-    assert main(base + ["--t-end", "1", "--t-min", "0.5", "--vtk"]) == 0
+    assert main(base + ["--t-end", "0.4", "--t-min", "0.2", "--vtk"]) == 0
     first = _files(out)
     n_vtu = len([f for f in first if f.endswith(".vtu")])
     assert n_vtu > 10 and "vtk/frame.pvd" in first
     pvd = (out / "vtk" / "frame.pvd").read_text()
     assert pvd.count("<DataSet") == n_vtu  # the series lists every file it wrote
     capsys.readouterr()
-    assert main(base + ["--t-end", "0.5"]) == 2  # not empty: refused, nothing touched
+    assert main(base + ["--t-end", "0.2"]) == 2  # not empty: refused, nothing touched
     assert "not empty" in capsys.readouterr().err and _files(out) == first
     (out / "notes.txt").write_text("mine")  # a file the runs did not write stays
-    assert main(base + ["--t-end", "0.3", "--t-min", "0.2", "--force"]) == 0
+    assert main(base + ["--t-end", "0.2", "--t-min", "0.1", "--force"]) == 0
     second = _files(out)
     assert not any(f.startswith("vtk/") for f in second)  # no stale series of the first run
     assert "notes.txt" in second
     frames, s = read_frames(out), _summary(out)
-    assert frames["t"].max() == pytest.approx(s["t_end"]) and s["t_end"] < 0.35
-    assert len(frames["t"]) < n_vtu and s["plan"]["t_end"] == 0.3
+    assert frames["t"].max() == pytest.approx(s["t_end"]) and s["t_end"] < 0.25
+    assert len(frames["t"]) < n_vtu and s["plan"]["t_end"] == 0.2
     rec = json.loads((out / "run.json").read_text())
-    assert rec["settings"]["t_end"] == 0.3
+    assert rec["settings"]["t_end"] == 0.2
 
 
 def test_from_dir_reruns_the_recorded_run(tmp_path):

@@ -8,7 +8,7 @@ with Re = U L / nu, L = 1. The maximum speed decays as exp(-8 pi^2 t / Re),
 the test of Adami, Hu & Adams 2013 sec. 3.2. No walls.
 
 NOTE: the default start is a randomly perturbed (0.3 dx) lattice relaxed by
-``runner.relax``, not the perfect lattice. From the perfect lattice the saddle
+``engine.rollouts.relax``, not the perfect lattice. From the perfect lattice the saddle
 points strain the lattice uniformly (by exp(2 pi t)); a uniformly strained
 lattice feels no background-pressure correction (sum_j grad W_ij = 0 by
 symmetry), the summation density of the anisotropic lattice is several percent
@@ -64,7 +64,7 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
     Args:
       re: Reynolds number u0 L / nu; nx: particles per side.
       perturbation: random displacement of the initial lattice, in units of dx.
-      relax_steps: steps of ``sph_jax.runner.relax`` applied to the (perturbed)
+      relax_steps: steps of ``sph_jax.relax`` applied to the (perturbed)
         lattice before the exact velocity is imposed at the relaxed positions.
     """
     re = positive("re", re)

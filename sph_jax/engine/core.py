@@ -138,7 +138,7 @@ class Scene:
         "euler" (symplectic Euler, thesis 5.5).
       smoothing_length: "constant", "density" (h = h0 (rho0 / rho)^(1/d), thesis
         5.1) or "rate" (dh/dt = -h / (d rho) drho/dt, thesis 5.2). Variable h
-        must stay below ``h_max`` (else ``Status.SMOOTHING_LENGTH``; the runner
+        must stay below ``h_max`` (else ``Status.SMOOTHING_LENGTH``; the driver
         grows ``h_max`` and reruns the chunk).
       kernel_correction: CSPM kernel normalisation (Chen, Beraun & Carney 1999;
         thesis 3.68) of the density and wall interpolations.

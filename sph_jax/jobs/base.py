@@ -33,13 +33,15 @@ from importlib import metadata
 import jax
 import numpy as np
 
+from ..analysis import io, plotting
 from ..driver import RunDirectory, RunInterrupted, run
 from ..driver.steady import SteadyTest
 from ..engine.core import Params, Scene
 
 __all__ = ["Plan", "Job", "execute", "run_job", "Finished", "prepare", "finish", "Prepared",
            "record", "load", "JOBS", "register", "exit_code", "params_to_dict",
-           "scene_from_dict", "params_from_dict", "cast"]
+           "scene_from_dict", "params_from_dict", "cast", "build_in", "check_settings",
+           "write_state_and_energy"]
 
 JOBS: dict = {}
 
@@ -125,6 +127,40 @@ class Job:
         """Print the final numbers."""
 
 
+def build_in(dtype: str, setup, **kw):
+    """``setup(**kw)`` (a case set-up) in ``dtype``: "float64" switches JAX's x64 on (a global
+    switch), "float32" in an x64 process gives float32 copies, so that a job gives the same
+    numbers in every process."""
+    if dtype == "float64" and not jax.config.jax_enable_x64:
+        jax.config.update("jax_enable_x64", True)
+    scene, state, params = setup(**kw)
+    if dtype == "float32" and jax.config.jax_enable_x64:
+        state, params = cast(state, "float32"), cast(params, "float32")
+    return scene, state, params
+
+
+def check_settings(settings, *, positive=(), optional=(), dtypes=("float32", "float64")):
+    """``ValueError`` naming the field unless ``positive`` fields (and the ``optional`` ones
+    that are not None) are finite numbers > 0 and ``settings.dtype`` is in ``dtypes``."""
+    for name in (*positive, *optional):
+        v = getattr(settings, name)
+        if v is None and name in optional:
+            continue
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {name}={v!r}")
+    if settings.dtype not in dtypes:
+        raise ValueError(f"dtype must be one of {list(dtypes)}, got dtype={settings.dtype!r}")
+
+
+def write_state_and_energy(out, result, plan, **scalars) -> None:
+    """The files every job writes, finished or not: the last good state (with ``scalars``)
+    and the kinetic-energy history against t / T."""
+    io.save_final_state(out.file("final_state.npz"), result.state, **scalars)
+    plotting.plot_kinetic_energy(out.file("kinetic_energy.png"),
+                                 np.asarray(result.times) / plan.time_unit,
+                                 result.kinetic_energy, unit=plan.unit_name)
+
+
 def cast(tree, dtype: str):
     """Floating leaves of ``tree`` as ``dtype`` ("float32" / "float64")."""
     import jax.numpy as jnp
@@ -208,8 +244,7 @@ def _recorded(rec, scene, params, state, dtype):
         diff = [k for k in rec["scene"] if getattr(old_scene, k) != getattr(scene, k)]
         notes.append(f"Scene fields {diff} differ from this version's build; using the recorded")
     new_p = params_to_dict(params)
-    diff = [k for k in rec["params"] if not np.allclose(rec["params"][k], new_p[k], rtol=0,
-                                                       atol=0)]
+    diff = [k for k in rec["params"] if not np.array_equal(rec["params"][k], new_p[k])]
     if diff:
         notes.append(f"Params {diff} differ from this version's build; using the recorded")
     if rec.get("initial_state_sha256") not in (None, _digest(state)):

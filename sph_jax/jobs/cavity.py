@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 
 from ..analysis import io, plotting
@@ -61,7 +60,7 @@ from ..analysis.cavity import analyse_cavity
 from ..analysis.interpolation import sampler
 from ..cases import cavity
 from ..driver.steady import SteadyTest
-from .base import Job, Plan, cast, execute, register
+from .base import Job, Plan, build_in, execute, register, write_state_and_energy
 from .sweep import run_jobs
 
 __all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "steady_window",
@@ -178,13 +177,9 @@ class CavityJob(Job):
 
     def build(self):
         s = self.settings
-        if s.precision == "float64" and not jax.config.jax_enable_x64:
-            jax.config.update("jax_enable_x64", True)
         options = {**regime_options(s.run_re, s.scheme), **s.options}
-        scene, state, params = cavity.setup(re=s.run_re, nx=s.nx, scheme=s.scheme, **options)
-        if s.precision == "float32" and jax.config.jax_enable_x64:
-            state, params = cast(state, "float32"), cast(params, "float32")
-        return scene, state, params
+        return build_in(s.precision, cavity.setup, re=s.run_re, nx=s.nx, scheme=s.scheme,
+                        **options)
 
     def plan(self, scene, params) -> Plan:
         s = self.settings
@@ -260,11 +255,8 @@ class CavityJob(Job):
     def write(self, out, result, analysis, scene, params, plan) -> None:
         length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
         nx = int(round(scene.n_fluid ** 0.5))
-        io.save_final_state(out.file("final_state.npz"), result.state, h=float(params.h),
-                            dx=length / nx, length=length, lid_velocity=lid, re=self.settings.re)
-        plotting.plot_kinetic_energy(out.file("kinetic_energy.png"),
-                                     np.asarray(result.times) / plan.time_unit,
-                                     result.kinetic_energy, unit=plan.unit_name)
+        write_state_and_energy(out, result, plan, h=float(params.h), dx=length / nx,
+                               length=length, lid_velocity=lid, re=self.settings.re)
         if analysis is None:
             return
         a = analysis["analysis"]
@@ -275,11 +267,12 @@ class CavityJob(Job):
     def report(self, s: dict) -> None:
         _print_table(s)
         if s["status"] == "completed":
-            c = s.get("steady_check") or {}
+            c = s.get("steady_check")
+            why = ("the run is shorter than the two windows the steady test compares" if c is None
+                   else f"the last windows' kinetic energy changed by "
+                   f"{100 * c['energy_change']:.2g} %, profiles by {c['profile_change']}")
             print(f"warning: not steady by t_end = {s['plan']['t_end']:g} {s['time_unit_name']}"
-                  f" (last windows: kinetic energy {c.get('energy_change')}, profiles "
-                  f"{c.get('profile_change')}); the results may still change: rerun with a "
-                  "larger --t-end")
+                  f" ({why}); the results may still change: rerun with a larger --t-end")
 
 
 def _print_table(s):

@@ -18,9 +18,9 @@ import dataclasses
 import jax
 import numpy as np
 
-from ..analysis import io, plotting
+from ..analysis import plotting
 from ..cases import taylor_green
-from .base import Job, Plan, cast, execute, register
+from .base import Job, Plan, build_in, check_settings, execute, register, write_state_and_energy
 
 __all__ = ["TaylorGreenJob", "TaylorGreenSettings", "run"]
 
@@ -39,12 +39,7 @@ class TaylorGreenSettings:
     options: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        if not (np.isfinite(self.re) and self.re > 0):
-            raise ValueError(f"re must be a finite number > 0, got re={self.re!r}")
-        if self.dtype not in ("float32", "float64"):
-            raise ValueError(f"dtype must be 'float32' or 'float64', got dtype={self.dtype!r}")
-        if self.t_end is not None and not (np.isfinite(self.t_end) and self.t_end > 0):
-            raise ValueError(f"t_end must be > 0 (in units of T), got t_end={self.t_end!r}")
+        check_settings(self, positive=("re",), optional=("t_end",))
 
 
 @register
@@ -57,12 +52,7 @@ class TaylorGreenJob(Job):
 
     def build(self):
         s = self.settings
-        if s.dtype == "float64" and not jax.config.jax_enable_x64:
-            jax.config.update("jax_enable_x64", True)
-        scene, state, params = taylor_green.setup(re=s.re, nx=s.nx, **s.options)
-        if s.dtype == "float32" and jax.config.jax_enable_x64:
-            state, params = cast(state, "float32"), cast(params, "float32")
-        return scene, state, params
+        return build_in(s.dtype, taylor_green.setup, re=s.re, nx=s.nx, **s.options)
 
     def plan(self, scene, params) -> Plan:
         s = self.settings
@@ -106,11 +96,7 @@ class TaylorGreenJob(Job):
         return {"summary": summary, "analysis": {"t": t, "exact": exact, **rows}}
 
     def write(self, out, result, analysis, scene, params, plan) -> None:
-        io.save_final_state(out.file("final_state.npz"), result.state, h=float(params.h),
-                            re=self.settings.re)
-        plotting.plot_kinetic_energy(out.file("kinetic_energy.png"),
-                                     np.asarray(result.times) / plan.time_unit,
-                                     result.kinetic_energy, unit=plan.unit_name)
+        write_state_and_energy(out, result, plan, h=float(params.h), re=self.settings.re)
         if analysis is None:
             return
         a = analysis["analysis"]

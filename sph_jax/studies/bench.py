@@ -16,7 +16,7 @@ Per row:
 - the errors: u and v RMS and max, and the vortex-centre distance to Ghia's.
 
 With ``pysph=PATH`` (a ``pysph`` executable) the same file also holds PySPH's cavity
-example at ``pysph_nx`` in each of its configurations (``sph_jax.bench_pysph``), rows with
+example at ``pysph_nx`` in each of its configurations (``studies.bench_pysph``), rows with
 ``"code": "pysph"``, measured in the same call, back to back.
 """
 

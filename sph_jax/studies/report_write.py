@@ -1,4 +1,4 @@
-"""Markdown tables and figures of ``sph_jax.report`` (``report.md``, ``centrelines_re*.png``,
+"""Markdown tables and figures of ``studies.report`` (``report.md``, ``centrelines_re*.png``,
 ``vortex_centres.png``)."""
 
 from __future__ import annotations
@@ -133,7 +133,8 @@ def write_report(out, rep):
               f"total wall time {rep['wall_s']:.0f} s on this machine.",
               f"Centreline values at the reference positions: {samp}. Vortex centre: the "
               "stagnation point of the time-averaged interpolated velocity.",
-              "Re = 0 is run at Re = 1e-3 (Stokes flow). Run rules: `sph_jax.report` docstring.",
+              "Re = 0 is run at Re = 1e-3 (Stokes flow). Run rules: the `sph_jax.jobs.cavity` "
+              "docstring.",
               "", "## Summary", "", _summary_md(rep["summary"]), "",
               "Vortex %x, %y: mean over the thesis's reference rows of the % difference. "
               "Centreline deviation: over every reference position of the Re (u and v tables).",
