@@ -65,8 +65,8 @@ def test_run_sweep_checks_every_member_before_it_starts():
 def test_the_old_module_paths_warn_and_give_the_new_objects():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        from sph_jax.runner import fit_capacity, run, simulate  # noqa: F401
         import sph_jax.step as old_step
+        from sph_jax.runner import fit_capacity, run, simulate  # noqa: F401
     assert any(issubclass(w.category, FutureWarning) and "sph_jax.engine.step" in
                str(w.message) for w in caught)
     assert simulate is sph_jax.simulate and run is sph_jax.run
