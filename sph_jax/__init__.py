@@ -50,3 +50,11 @@ __all__ = [
     "kinetic_energy", "make_step", "stable_dt",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):  # sph_jax.sweeps, sph_jax.kernels, ... of 0.1 as attributes too
+    if f"{__name__}.{name}" in _deprecated.MOVED:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -142,9 +142,10 @@ def _poiseuille(a) -> int:
 def _sweep(a) -> int:
     from .jobs import cavity
 
+    options = {} if a.c0_factor is None else {"c0_factor": a.c0_factor}
     c = cavity.sweep(tuple(a.re), nx=a.nx, out=a.out, scheme=a.scheme,
-                     dtype="float64" if a.x64 else "float32", t_end=a.t_end, t_min=a.t_min,
-                     mode=a.mode, force=a.force, progress=not a.no_progress)
+                     dtype="float64" if a.x64 else None, t_end=a.t_end, t_min=a.t_min,
+                     mode=a.mode, force=a.force, progress=not a.no_progress, **options)
     statuses = [m.get("status") for m in c["members"]]
     return 130 if c["interrupted"] else (1 if any(s == "failed" for s in statuses) else 0)
 
@@ -203,6 +204,7 @@ def parser() -> argparse.ArgumentParser:
                    help="batching: map (default on CPU, bit-exact) or vmap (accelerators)")
     w.add_argument("--t-end", type=float, default=None, help="in units of T (default: rule)")
     w.add_argument("--t-min", type=float, default=None, help="in units of T (default: rule)")
+    w.add_argument("--c0-factor", type=float, default=None, help="c0 / U (default: the rule)")
     w.add_argument("--x64", action="store_true", help="run in float64")
     _run_options(w)
     st = sub.add_parser("stress", help="stability map: cavity and Taylor-Green over c0, CFL, Re, "

@@ -71,5 +71,8 @@ def test_the_old_module_paths_warn_and_give_the_new_objects():
                str(w.message) for w in caught)
     assert simulate is sph_jax.simulate and run is sph_jax.run
     assert fit_capacity is sph_jax.fit_capacity and old_step is sph_jax.engine.step
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        assert sph_jax.sweeps.run_sweep is sph_jax.run_sweep  # an attribute of 0.1 too
     with pytest.raises(AttributeError, match="jobs.cavity.run_times"):
         cavity.run_times(100.0)

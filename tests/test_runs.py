@@ -104,3 +104,14 @@ def test_from_dir_reruns_the_recorded_run(tmp_path):
     with pytest.raises(SystemExit):
         main(["cavity", "--from"])
     assert main(["cavity", "--from", str(a), "--re", "10", "--out", str(tmp_path / "c")]) == 2
+
+
+def test_a_sweep_with_a_failing_member_exits_non_zero(tmp_path):
+    out = tmp_path / "sw"
+    rc = main(["sweep", "--re", "100", "--nx", "10", "--c0-factor", "2", "--t-end", "5",
+               "--out", str(out), "--no-progress"])
+    assert rc == 1
+    s = json.loads((out / "sweep.json").read_text())
+    m = s["members"][0]
+    assert m["status"] == "failed" and "stopped at step" in m["message"]
+    assert _summary(out / "re100")["status"] == "failed"

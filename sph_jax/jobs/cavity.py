@@ -295,7 +295,7 @@ def run(out=None, *, force=False, vtk=False, progress=True, **settings) -> dict:
     return execute(CavityJob(**settings), out, force=force, vtk=vtk, progress=progress)
 
 
-def sweep(res, *, nx=40, out=None, scheme="modern", dtype="float32", t_end=None, t_min=None,
+def sweep(res, *, nx=40, out=None, scheme="modern", dtype=None, t_end=None, t_min=None,
           mode=None, force=False, progress=True, log=print, **options) -> dict:
     """The cavity at several Reynolds numbers in batched runs (``jobs.sweep.run_jobs``), each
     member by ``CavityJob``'s rules; writes the members' run directories ``re<Re>/``,
