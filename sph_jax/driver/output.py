@@ -147,9 +147,10 @@ class RunDirectory:
             if new:
                 fh.write("t,kinetic_energy\n")
             fh.writelines(f"{t:.9g},{e:.9g}\n" for t, e in zip(report.times, report.energies))
-        status = "failed" if report.failed else ("steady" if report.steady else "running")
-        self.write_summary({"partial": True, "status": status, "t_end": report.t,
-                            "n_steps": report.n_steps, "message": report.message})
+        # "running" until the job writes its final summary (analysis included)
+        self.write_summary({"partial": True, "status": "running", "t_end": report.t,
+                            "n_steps": report.n_steps, "steady": report.steady,
+                            "failed": report.failed, "message": report.message})
 
     def _write_frames(self, frames) -> None:
         d = self.path / "frames"
