@@ -69,6 +69,11 @@ def test_the_cavity_job_plans_each_regime_in_its_own_time_unit():
         assert (plan.steady.energy_rtol, plan.steady.profile_atol) == (0.0025, 0.005)
     assert job.tolerances(25) == (0.005, 0.01) and job.tolerances(100) == (0.0025, 0.005)
     assert job.CavityJob(re=0.0).settings.run_re == job.STOKES_RE
+    # float32 holds rho to 6e-8: below Re = 1 the pressure's density variations are smaller
+    assert [job.CavitySettings(re=r).precision for r in (0.01, 1.0, 10.0, 100.0)] == \
+        ["float64", "float64", "float32", "float32"]
+    assert job.CavitySettings(re=0.01, dtype="float32").precision == "float32"
+    assert job.CavitySettings(re=100.0, scheme="thesis").precision == "float64"
     with pytest.raises(ValueError, match="re must be"):
         job.CavityJob(re=-1.0)
 
@@ -92,7 +97,11 @@ def test_the_same_case_gives_the_same_answer_through_cavity_sweep_and_report():
     assert pair["members"][0]["n_steps"] == single["n_steps"]
     np.testing.assert_allclose(pair["members"][0]["vortex_centre"], centre, atol=1e-6)
     assert [b["members"] for b in pair["batches"]] == [["re10", "re100"]]
-    # below Re = 1 the scene differs (no transport velocity): two batches, same rules
-    split = job.sweep([0.5, 10.0], nx=8, dtype="float64", progress=False, t_end=0.05,
-                      **quiet)
-    assert len(split["batches"]) == 2
+    # below Re = 1 the scene differs (no transport velocity), and up to Re = 1 the default
+    # precision (float64): batches by scene and precision, each member by its own rules
+    res = (0.5, 1.0, 10.0)
+    split = job.sweep(res, nx=24, progress=False, t_end=0.01, **quiet)
+    precision = [job.CavitySettings(re=r, nx=24).precision for r in res]
+    assert precision == ["float64", "float64", "float32"]
+    assert [m["dtype"] for m in split["members"]] == precision
+    assert [b["members"] for b in split["batches"]] == [["re0.5"], ["re1"], ["re10"]]

@@ -44,9 +44,15 @@ Rules (``CavityJob.plan``; the case itself is ``cases.cavity.setup``):
   windows the steady test compared, the last 2 W of the run (at most half of it).
 * Per-regime options of the modern scheme (``regime_options``): no transport velocity below
   Re = 1 (its background pressure rho0 c0^2 with the viscous-limited c0 only adds error there).
-* Precision: ``dtype``, float32 for the modern scheme (as on accelerators), float64 for the
-  thesis's (its SI units need it). A float32 job in a process with x64 enabled runs on
-  float32 copies of the set-up, so a job gives the same numbers in every process.
+* Precision (``CavitySettings.precision``): float32 for the modern scheme (as on
+  accelerators) where it holds the flow's density variations, float64 where it does not and
+  for the thesis scheme (its SI units). The pressure is c0^2 (rho - rho0), and the flow needs
+  density variations of max(U^2, nu U / L) / c0^2; float32 holds rho to 6e-8, so below a
+  variation of ``FLOAT32_DENSITY_FLOOR`` = 1e-3 (Re <= 1 with the sound-speed rule: 1e-6 at
+  Re = 0.01, where c0 = 1e4 U at nx = 50) the job runs in float64. Measured at Re = 0.01:
+  float32 put the vortex centre at x_c = 0.5068 (nx = 30) and 0.5720 (nx = 50), float64 at
+  0.49999 and 0.50013 (Stokes symmetry: 0.5). A float32 job in a process with x64 enabled
+  runs on float32 copies of the set-up, so a job gives the same numbers in every process.
 """
 
 from __future__ import annotations
@@ -64,13 +70,14 @@ from .base import Job, Plan, build_in, execute, register, write_state_and_energy
 from .sweep import run_jobs
 
 __all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "steady_window",
-           "tolerances", "ENERGY_RTOL", "PROFILE_ATOL", "regime_options",
+           "tolerances", "ENERGY_RTOL", "PROFILE_ATOL", "FLOAT32_DENSITY_FLOOR", "regime_options",
            "time_unit", "run", "sweep", "sweep_table"]
 
 STOKES_RE = 1e-3
 DTYPES = ("float32", "float64")
 
 
+FLOAT32_DENSITY_FLOOR = 1e-3
 ENERGY_RTOL = 0.0025
 PROFILE_ATOL = 0.005
 PROFILE_POINTS = 101
@@ -160,10 +167,23 @@ class CavitySettings:
 
     @property
     def precision(self) -> str:
-        """The dtype the job runs in."""
+        """The dtype the job runs in: ``dtype``, else float64 for the thesis scheme (its SI
+        units) and wherever float32 cannot hold the density variations of the flow
+        (``density_variation`` below ``FLOAT32_DENSITY_FLOOR``), else float32."""
         if self.dtype is not None:
             return self.dtype
-        return "float64" if self.scheme == "thesis" else "float32"
+        if self.scheme == "thesis":
+            return "float64"
+        return "float64" if self.density_variation < FLOAT32_DENSITY_FLOOR else "float32"
+
+    @property
+    def density_variation(self) -> float:
+        """The relative density variation the flow needs, max(U^2, nu U / L) / c0^2: the
+        pressure variations of inertia and of viscosity over rho0 c0^2 (modern scheme)."""
+        nx = 50 if self.nx is None else self.nx
+        c0 = self.options.get("c0_factor") or cavity.sound_speed_factor(
+            self.run_re, nx, h_factor=self.options.get("h_factor", 1.0))
+        return max(1.0, 1.0 / self.run_re) / c0**2
 
 
 @register

@@ -1,8 +1,9 @@
 """Several runs of one case in batched programs: each member run by its own job's rules.
 
-``run_jobs(jobs, out)`` builds and plans every job, groups the members whose ``Scene`` is the
-same (a batch shares one compiled program; the cavity below Re = 1 has no transport velocity,
-so a sweep across Re = 1 runs as two batches), and runs each group with
+``run_jobs(jobs, out)`` builds and plans every job, groups the members whose ``Scene`` and
+precision are the same (a batch shares one compiled program; the cavity below Re = 1 has no
+transport velocity, and up to Re = 1 it runs in float64, so a sweep across Re = 1 runs as
+several batches), and runs each group with
 ``driver.run_sweep``: every member keeps its own dt, end time, earliest stop, steady-state
 test and averaging window, exactly as its single run (``jobs.base.execute``) would; only the
 chunk, the shortest member's, is common. Each member gets its run directory
@@ -13,6 +14,8 @@ and ``out/sweep_table.md`` collect them.
 from __future__ import annotations
 
 import time
+
+import numpy as np
 
 from ..analysis import io
 from ..driver import MemberSinks, RunDirectory, RunInterrupted, RunResult, run_sweep
@@ -50,14 +53,14 @@ def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, p
                                          *names), force=force)
     prepared = [prepare(j, None if top is None else top.file(n), vtk=vtk, log=log)
                 for j, n in zip(jobs, names)]
-    groups: dict = {}
+    groups: dict = {}  # one compiled program per scene and precision
     for k, p in enumerate(prepared):
-        groups.setdefault(p.scene, []).append(k)
+        groups.setdefault((p.scene, str(np.asarray(p.state.x).dtype)), []).append(k)
     summaries, analyses = [None] * len(jobs), [None] * len(jobs)
     batches = []
     t0 = time.perf_counter()
     interrupted = False
-    for scene, ks in groups.items():
+    for (scene, _), ks in groups.items():
         ps = [prepared[k] for k in ks]
         chunk = min(p.plan.chunk_steps for p in ps)
         save = max(1, chunk // 10)
