@@ -93,6 +93,51 @@ def _stack(frames):
     return jax.tree_util.tree_map(lambda *a: np.stack(a), *frames)
 
 
+@dataclasses.dataclass
+class _Track:
+    """One member's history in the loop: frames kept, records (time, kinetic energy, watched
+    profile), the last steady-state verdict, and how it ended."""
+
+    frames: list = dataclasses.field(default_factory=list)
+    times: list = dataclasses.field(default_factory=list)
+    energies: list = dataclasses.field(default_factory=list)
+    profiles: list = dataclasses.field(default_factory=list)
+    verdict: object = None
+    done: int = 0
+    steady: bool = False
+    failed: bool = False
+    message: str = ""
+
+    def record(self, scene, recs, watch) -> tuple[list, list]:
+        """Add the records of ``recs`` (host states); returns their times and energies."""
+        if not recs:
+            return [], []
+        new_t = [float(f.t) for f in recs]
+        new_e = kinetic_energies(scene, _stack(recs)).tolist()
+        self.times += new_t
+        self.energies += new_e
+        if watch is not None:
+            self.profiles += list(np.asarray(watch(recs)))
+        return new_t, new_e
+
+    def check(self, test, t_start) -> None:
+        """Run the steady-state test on the records so far."""
+        if test is None:
+            return
+        v = test.check(self.times, self.energies, self.profiles or None, t_start=t_start)
+        self.verdict = v if v is not None else self.verdict
+        if v is not None and v.passed:
+            self.steady, self.message = True, v.message()
+
+
+def _member_frames(host, m) -> list:
+    """Member ``m``'s good frames of a chunk (``host``: ``(n_frames, B, ...)`` on the host)."""
+    if host is None:
+        return []
+    ok = np.asarray(host.status)[:, m] == 0
+    return [jax.tree_util.tree_map(lambda a, f=f: a[f, m], host) for f in np.nonzero(ok)[0]]
+
+
 def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: int,
           save_every: int | None, single: bool, progress: bool = True,
           max_reallocations: int = 5, sink=None, keep: float | None = None) -> Outcome:
@@ -105,32 +150,28 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
     """
     sink = NullSink() if sink is None else sink
     bp, b = len(members.dt), members.real
-    done = np.zeros(bp, np.int64)
-    steady, failed = np.zeros(bp, bool), np.zeros(bp, bool)
-    messages = [""] * bp
-    frames = [[] for _ in range(bp)]
-    times = [[] for _ in range(bp)]
-    energies = [[] for _ in range(bp)]
-    profiles = [[] for _ in range(bp)]
-    verdicts = [None] * bp
+    tracks = [_Track() for _ in range(bp)]
     t_start = np.asarray(states.t, float)
     compile_s = run_s = 0.0
     timed = n_realloc = 0
     first = fresh = True
     bar = _progress(int(members.stop_step[:b].max()), progress)
-    interrupted = False
 
-    def outcome():
-        return Outcome(states=states, scene=scene, frames=frames[:b], times=times[:b],
-                       energies=energies[:b], steady=steady[:b],
-                       failed=failed[:b], messages=messages[:b], verdicts=verdicts[:b],
-                       compile_s=compile_s,
-                       run_s=run_s, timed_steps=timed, n_reallocations=n_realloc,
-                       interrupted=interrupted)
+    def outcome(interrupted=False):
+        ts = tracks[:b]
+        return Outcome(states=states, scene=scene, frames=[t.frames for t in ts],
+                       times=[t.times for t in ts], energies=[t.energies for t in ts],
+                       steady=np.array([t.steady for t in ts]),
+                       failed=np.array([t.failed for t in ts]),
+                       messages=[t.message for t in ts], verdicts=[t.verdict for t in ts],
+                       compile_s=compile_s, run_s=run_s, timed_steps=timed,
+                       n_reallocations=n_realloc, interrupted=interrupted)
 
     try:
         while True:
-            active = (done < members.stop_step) & ~steady & ~failed
+            done = np.array([t.done for t in tracks])
+            active = (done < members.stop_step) & ~np.array([t.steady or t.failed
+                                                             for t in tracks])
             active[b:] = False
             if not active.any():
                 break
@@ -156,54 +197,38 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
             t_now = np.asarray(states.t, float)
             fail_steps, steps = np.asarray(states.fail_step), np.asarray(states.step)
             for m in np.nonzero(active)[0]:
-                new_frames = []
-                if host is not None:
-                    ok = np.asarray(host.status)[:, m] == 0
-                    new_frames = [jax.tree_util.tree_map(lambda a, f=f: a[f, m], host)
-                                  for f in np.nonzero(ok)[0]]
-                frames[m].extend(new_frames)
+                tr = tracks[m]
+                new_frames = _member_frames(host, m)
+                tr.frames.extend(new_frames)
                 if keep is not None:
-                    frames[m] = [f for f in frames[m] if float(f.t) >= t_now[m] - keep]
+                    tr.frames = [f for f in tr.frames if float(f.t) >= t_now[m] - keep]
                 # records: every saved frame, or the chunk's end state when none is saved
                 recs = new_frames if host is not None else (
                     [] if codes[m] else [jax.tree_util.tree_map(lambda a: np.asarray(a[m]),
                                                                 states)])
-                new_t, new_e = [], []
-                if recs:
-                    new_t = [float(f.t) for f in recs]
-                    new_e = kinetic_energies(scene, _stack(recs)).tolist()
-                    times[m] += new_t
-                    energies[m] += new_e
-                    if members.monitor is not None and members.steady[m] is not None:
-                        profiles[m] += list(np.asarray(members.monitor(int(m), recs)))
+                watch = None if members.monitor is None or members.steady[m] is None else \
+                    (lambda r, m=m: members.monitor(int(m), r))
+                new_t, new_e = tr.record(scene, recs, watch)
                 if codes[m]:
-                    failed[m] = True
-                    messages[m] = _failure(m, codes[m], int(fail_steps[m]), members.dt[m],
-                                           single, n_realloc if grow[m] else None)
+                    tr.failed = True
+                    tr.message = _failure(m, codes[m], int(fail_steps[m]), members.dt[m],
+                                          single, n_realloc if grow[m] else None)
                 else:
-                    done[m] += k
-                    test = members.steady[m]
-                    verdict = None if test is None else test.check(
-                        times[m], energies[m], profiles[m] if profiles[m] else None,
-                        t_start=t_start[m])
-                    verdicts[m] = verdict if verdict is not None else verdicts[m]
-                    if verdict is not None and verdict.passed:
-                        steady[m] = True
-                        messages[m] = verdict.message()
+                    tr.done += k
+                    tr.check(members.steady[m], t_start[m])
                 sink.on_chunk(ChunkReport(member=int(m), frames=new_frames, times=new_t,
                                           energies=new_e, t=float(t_now[m]),
-                                          n_steps=int(steps[m]), failed=bool(failed[m]),
-                                          steady=bool(steady[m]), message=messages[m]))
+                                          n_steps=int(steps[m]), failed=tr.failed,
+                                          steady=tr.steady, message=tr.message))
             bar.update(k)
     except KeyboardInterrupt as exc:
-        interrupted = True
         bar.close()
         steps, t = np.asarray(states.step), np.asarray(states.t, float)
         where = ", ".join(f"step {int(steps[m])} (t = {t[m]:.6g})" for m in range(b))
-        for m in range(b):
-            if not (failed[m] or steady[m]):
-                messages[m] = f"interrupted (Ctrl-C) after {where}"
-        raise RunInterrupted(f"interrupted (Ctrl-C) after {where}", outcome()) from exc
+        for tr in tracks[:b]:
+            if not (tr.failed or tr.steady):
+                tr.message = f"interrupted (Ctrl-C) after {where}"
+        raise RunInterrupted(f"interrupted (Ctrl-C) after {where}", outcome(True)) from exc
     bar.close()
     return outcome()
 
