@@ -152,6 +152,9 @@ class CavitySettings:
         if not (isinstance(self.re, (int, float)) and np.isfinite(self.re) and self.re >= 0):
             raise ValueError(f"re must be a finite number >= 0 (0 for Stokes flow), "
                              f"got re={self.re!r}")
+        if self.nx is not None and not (isinstance(self.nx, int) and self.nx >= 4):
+            raise ValueError(f"nx must be an integer >= 4 (particles per side), got "
+                             f"nx={self.nx!r}")
         if self.dtype not in DTYPES + (None,):
             raise ValueError(f"dtype must be one of {list(DTYPES)} or None (the scheme's), got "
                              f"dtype={self.dtype!r}")
