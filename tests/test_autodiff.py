@@ -88,7 +88,7 @@ def test_grad_and_vmap_of_step_and_relax():
     for f in (one_step, relaxed):
         g = jax.grad(f)(params)
         assert all(np.all(np.isfinite(x)) for x in jax.tree_util.tree_leaves(g))
-    hs = jnp.asarray([0.9, 1.0, 1.1]) * params.h
+    hs = jnp.asarray([0.9, 1.0, 1.04]) * params.h  # inside the 5 % headroom of h_max
     axes = eqx.tree_at(lambda p: p.h, jax.tree_util.tree_map(lambda _: None, params), 0,
                        is_leaf=lambda x: x is None)
     batch = eqx.tree_at(lambda p: p.h, params, hs)

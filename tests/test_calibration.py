@@ -80,7 +80,7 @@ def test_fit_capacity_and_checked_catch_a_silent_overflow():
     ``checked`` turns the objective into NaN, and after ``fit_capacity`` the
     same rollout succeeds."""
     scene, state, params = cavity.setup(re=100.0, nx=10)
-    scene = sph_jax.engine.neighbours.allocate(scene.replace(h_max=1.2 * scene.h_max),
+    scene = sph_jax.engine.neighbours.allocate(scene.replace(h_max=1.2 * float(params.h)),
                                         np.asarray(state.x))
     ref = ghia_reference(100)
 

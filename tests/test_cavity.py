@@ -88,6 +88,20 @@ def test_cavity_re100_matches_ghia(nx, tmp_path):
     assert e["vortex_distance"] <= 0.010, e
 
 
+def test_cavity_re100_nx20_reaches_steady_state_near_ghia(tmp_path):
+    """The main job's accuracy in the default suite: Re = 100 at nx = 20 (float32, the job's
+    own rules) to its steady stop, about 30 s here. It gives u RMS 0.0117, v RMS 0.0105 and
+    a vortex centre 0.0092 L from Ghia's; the bounds are 1.25x that. A broken term (viscosity,
+    pressure, the walls' no-slip) moves these by far more (nx = 50 halves them)."""
+    from sph_jax.jobs import cavity as job
+
+    s = job.run(str(tmp_path), re=100.0, nx=20, progress=False)
+    assert s["steady"] and not s["failed"] and s["dtype"] == "float32", s
+    e = s["errors"]
+    assert e["ghia_u_rms"] <= 0.0146 and e["ghia_v_rms"] <= 0.0131, e
+    assert e["vortex_distance"] <= 0.0115, e
+
+
 def test_physical_units_are_dynamically_similar():
     """Water in a 1 mm cavity at U = 0.1 m/s (Re = 100) is the unit cavity, rescaled."""
     sc1, st1, p1 = cavity.setup(re=100.0, nx=10)

@@ -1,6 +1,7 @@
 """The validation report (issue 4): thesis tables, rules, sampling and a quick end-to-end run."""
 
 import os
+import pathlib
 import re as regex
 import subprocess
 import sys
@@ -90,7 +91,7 @@ def quick_report(tmp_path_factory):
 
 def test_quick_report_writes_every_table_and_figure(quick_report):
     out, rep = quick_report
-    md = open(os.path.join(out, "report.md")).read()
+    md = pathlib.Path(out, "report.md").read_text()
     assert len(regex.findall(r"\*\*Table [1-9] \(Re", md)) == 3      # vortex tables
     assert len(regex.findall(r"\*\*Table 1\d|\*\*Table 2\d", md)) == 6  # deviation tables
     for re in (0, 10, 100):
@@ -126,7 +127,7 @@ def test_the_report_re_renders_from_its_json(quick_report):
     out, rep = quick_report
     os.remove(os.path.join(out, "report.md"))
     again = rp.rewrite_report(out)
-    md = open(os.path.join(out, "report.md")).read()
+    md = pathlib.Path(out, "report.md").read_text()
     assert "## Re = 100" in md
     assert [r["label"] for r in again["summary"]] == [r["label"] for r in rep["summary"]]
     assert [r["vortex_pct_x"] for r in again["summary"]] == pytest.approx(

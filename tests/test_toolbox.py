@@ -1,5 +1,6 @@
-"""The seed thesis's toolbox (Liu & Liu 2003): every Scene option changes the result,
-options that are off are not traced, and the terms reproduce what they approximate."""
+"""The seed thesis's toolbox (Liu & Liu 2003): every Scene option keeps the physics (the
+Taylor-Green decay rate, conservation of momentum and energy, impermeable walls), options that
+are off are not traced, and the terms reproduce what they approximate."""
 
 import equinox as eqx
 import jax
@@ -8,7 +9,8 @@ import numpy as np
 import pytest
 
 import sph_jax
-from sph_jax.cases import cavity
+from sph_jax.cases import cavity, taylor_green
+from sph_jax.engine.core import Status
 from sph_jax.engine import neighbours as nbl
 from sph_jax.engine.rollouts import initialise
 from sph_jax.engine.step import complete, drift
@@ -41,49 +43,103 @@ def _run(scene, state, params, n=30):
     return out
 
 
-OPTIONS = [
-    dict(density="normalised"), dict(density="continuity"),
+# --- every option against the physics: the Taylor-Green vortex's viscous decay --------------
+# Periodic, no walls: u = U (-cos 2 pi x sin 2 pi y, sin 2 pi x cos 2 pi y) exp(-8 pi^2 nu t)
+# (Taylor & Green 1937). Every option that keeps the Navier-Stokes equations must decay the
+# mode at 8 pi^2 nu: within 10 % (measured at Re = 10, nx = 20, to t = 0.05: 0.93 new_quartic
+# to 1.08 wendland_c2), 20 % with eos="artificial" (1.09 and 1.16: its p = c0^2 rho, a
+# background pressure of rho0 c0^2, adds particle noise that dissipates).
+
+TG_RE, TG_NX, TG_T = 10.0, 20, 0.05
+RATE_TOLERANCE, ARTIFICIAL_EOS_TOLERANCE = 0.10, 0.20
+
+VISCOUS_OPTIONS = [
+    dict(), dict(density="normalised"), dict(density="continuity"),
     dict(pressure_form="monaghan"), dict(pressure_form="symmetric"),
-    dict(viscosity="strain_rate"), dict(viscosity="none"),
-    dict(artificial_viscosity=True), dict(xsph=True), dict(eos="artificial"),
-    dict(integrator="leapfrog"), dict(integrator="euler"),
-    dict(smoothing_length="density", h_max=1.3 / NX),
-    dict(smoothing_length="rate", h_max=1.3 / NX),
-    dict(kernel_correction=True), dict(gradient_correction=True),
-    dict(wall_repulsion=True), dict(kernel="gaussian"), dict(kernel="new_quartic"),
-    dict(kernel="quartic"), dict(kernel="cubic"),
+    dict(viscosity="strain_rate", eos="artificial"),  # needs a background pressure
+    dict(eos="artificial"), dict(xsph=True), dict(integrator="leapfrog"),
+    dict(integrator="euler"), dict(smoothing_length="density"), dict(smoothing_length="rate"),
+    dict(kernel_correction=True), dict(gradient_correction=True), dict(kernel="gaussian"),
+    dict(kernel="new_quartic"), dict(kernel="quartic"), dict(kernel="cubic"),
+    dict(kernel="wendland_c2"),
 ]
 
 
 @pytest.fixture(scope="module")
-def baseline():
-    scene, state, params = _perturbed_cavity()
-    return _run(scene, state, params)
+def tg_start():
+    """One relaxed Taylor-Green start for every option (the same particles)."""
+    return taylor_green.setup(re=TG_RE, nx=TG_NX, relax_steps=200)[1]
 
 
-@pytest.mark.parametrize("opts", OPTIONS, ids=lambda o: "-".join(f"{k}={v}" for k, v in o.items()))
-def test_every_option_changes_the_result(baseline, opts):
-    scene, state, params = _perturbed_cavity(**opts)
-    # the constants of the optional terms: nonzero so that the term acts
-    params = eqx.tree_at(lambda p: (p.alpha, p.beta, p.repulsion_strength, p.repulsion_radius),
-                         params, (jnp.asarray(0.5), jnp.asarray(0.5), jnp.asarray(1.0),
-                                  jnp.asarray(1.2 / NX)))
-    out = _run(scene, state, params)
-    nf = scene.n_fluid
-    dv = float(jnp.max(jnp.abs(out.v[:nf] - baseline.v[:nf])))
-    dx = float(jnp.max(jnp.abs(out.x[:nf] - baseline.x[:nf])))
-    assert dv > 1e-6 or dx > 1e-8, (dv, dx)
+def _tg_run(start, alpha=0.0, **options):
+    """``(mode-decay rate / 8 pi^2 nu, kinetic energy change, internal energy change,
+    momentum change / sum m |v|)`` over t = 0..TG_T."""
+    if options.get("smoothing_length", "constant") != "constant":
+        options["h_max"] = 1.3 / TG_NX  # room for h to vary
+    scene, _, params = taylor_green.setup(re=TG_RE, nx=TG_NX, relax_steps=0, **options)
+    params = eqx.tree_at(lambda p: p.alpha, params, jnp.asarray(alpha, params.alpha.dtype))
+    n = int(round(TG_T / float(params.dt)))
+
+    def observe(s):
+        amp = taylor_green.decay_diagnostics(scene, s, params, n_grid=8)["mode_amplitude"]
+        ke = 0.5 * jnp.sum(s.m * jnp.sum(s.v**2, -1))
+        return amp, ke, jnp.sum(s.m * s.e), jnp.sum(s.m[:, None] * s.v, 0)
+
+    end = _run(scene, start, params, n)
+    (a0, k0, e0, p0), (a1, k1, e1, p1) = observe(start), observe(end)
+    rate = -np.log(float(a1) / float(a0)) / float(end.t)
+    scale = float(jnp.sum(start.m * jnp.linalg.norm(start.v, axis=1)))
+    return (rate / (8 * np.pi**2 / TG_RE), float(k1 - k0), float(e1 - e0),
+            float(jnp.max(jnp.abs(p1 - p0))) / scale)
 
 
-def test_energy_equation_integrates_e_and_leaves_the_flow_alone(baseline):
-    scene, state, params = _perturbed_cavity(energy=True)
-    out = _run(scene, state, params)
-    nf = scene.n_fluid
-    np.testing.assert_array_equal(np.asarray(out.v), np.asarray(baseline.v))
-    # viscous heating and compression work: e has changed, mostly upwards (dissipation)
-    assert float(jnp.max(jnp.abs(out.e[:nf]))) > 1e-6
-    assert float(jnp.sum(out.m[:nf] * out.e[:nf])) > 0
-    assert float(jnp.max(jnp.abs(baseline.e))) == 0.0
+@pytest.mark.parametrize("opts", VISCOUS_OPTIONS,
+                         ids=lambda o: "-".join(f"{k}={v}" for k, v in o.items()) or "default")
+def test_every_option_decays_the_taylor_green_vortex_at_the_viscous_rate(tg_start, opts):
+    ratio, _, _, dp = _tg_run(tg_start, **opts)
+    tol = ARTIFICIAL_EOS_TOLERANCE if opts.get("eos") == "artificial" else RATE_TOLERANCE
+    assert abs(ratio - 1.0) < tol, ratio
+    if not opts.get("gradient_correction"):  # the corrected gradient is not antisymmetric
+        assert dp < 1e-6, dp  # pairwise-antisymmetric forces conserve momentum
+
+
+def test_without_viscosity_the_vortex_keeps_its_energy(tg_start):
+    ratio, dk, _, dp = _tg_run(tg_start, viscosity="none")
+    assert abs(ratio) < 0.02 and dp < 1e-6, (ratio, dp)  # 0.5 % of the viscous rate
+
+
+def test_artificial_viscosity_turns_kinetic_into_internal_energy(tg_start):
+    """Monaghan's Pi_ij (1992 eq. 4.1) alone: the vortex decays, its energy goes into e
+    (thesis 4.7 with Pi_ij), total energy and momentum are conserved."""
+    ratio, dk, de, dp = _tg_run(tg_start, alpha=1.0, viscosity="none", artificial_viscosity=True,
+                                energy=True)
+    assert ratio > 0.1 and dk < 0, ratio  # dissipative: 0.35 of the viscous rate at alpha = 1
+    assert abs(dk + de) < 0.02 * abs(dk) and dp < 1e-6, (dk, de, dp)
+
+
+def test_the_energy_equation_conserves_total_energy_and_leaves_the_flow_alone(tg_start):
+    ratio, dk, de, _ = _tg_run(tg_start, energy=True)
+    base = _tg_run(tg_start)
+    assert ratio == base[0] and dk == base[1]  # e is a diagnostic: the flow is the same
+    assert de > 0 and abs(dk + de) < 0.02 * abs(dk), (dk, de)  # viscous heating = KE lost
+
+
+def test_wall_repulsion_keeps_the_fluid_out_of_the_walls():
+    """Without a wall model, fluid under gravity sinks towards the floor's first particle row
+    (y = -dx/2); Monaghan's 1994 eq. 4.1 repulsion of range r0 = dx holds it near
+    y = r0 - dx/2 = dx/2: the lowest particle stays above dx/4 (0.38 dx at t = 4 here),
+    where without it the fluid sinks to 0.17 dx."""
+    lowest = {}
+    for on in (False, True):
+        scene, state, params = cavity.setup(re=100.0, nx=NX, wall_model="none",
+                                            wall_repulsion=on, body_force=True)
+        params = eqx.tree_at(
+            lambda p: (p.body_force, p.lid_velocity, p.repulsion_strength, p.repulsion_radius),
+            params, tuple(jnp.asarray(v, params.h.dtype)
+                          for v in ([0.0, -1.0], 0.0, 1.0, 1.0 / NX)))
+        out = _run(scene, state, params, int(4.0 / float(params.dt)))
+        lowest[on] = float(jnp.min(out.x[: scene.n_fluid, 1])) * NX
+    assert lowest[True] > 0.25 > lowest[False], lowest
 
 
 def _step_jaxpr(scene, state, params):

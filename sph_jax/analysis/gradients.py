@@ -65,6 +65,12 @@ def checked(value, state):
     return jnp.where(state.status == 0, value, jnp.nan)
 
 
+def _finite(what, value):
+    if not np.isfinite(float(value)):
+        raise ValueError(f"taylor_test: {what} is {float(value)}: the rollout froze or failed "
+                         "(checked() makes a failed rollout NaN; look at State.status)")
+
+
 def direction(params: Params, names, *, seed: int = 0, relative: bool = True) -> Params:
     """A tangent of ``params``: random normal in the leaves ``names``, zero elsewhere.
 
@@ -105,15 +111,25 @@ def taylor_test(f, params: Params, tangent: Params, *,
     <J, t>, reverse-mode <grad f, t>, f(params), and for each eps the central
     difference (f(p + eps t) - f(p - eps t)) / (2 eps) and its relative
     difference to the JVP. Use float64 (``jax_enable_x64``).
+
+    Raises ``ValueError`` when ``f`` or a derivative is not finite at ``params`` or at
+    a perturbed point: wrap the objective in ``checked`` so that a rollout that froze
+    (an overflow, h past ``Scene.h_max``, a blow-up) shows as NaN here rather than as a
+    derivative of an earlier step.
     """
     fj = jax.jit(f)
     value, jvp = jax.jvp(fj, (params,), (tangent,))
     grad = jax.grad(fj)(params)
     vjp = _dot(grad, tangent)
+    _finite("f(params)", value)
+    _finite("the JVP", jvp)
+    _finite("the gradient", vjp)
     fd = []
     for e in eps:
-        fd.append(float((fj(_axpy(e, tangent, params)) - fj(_axpy(-e, tangent, params)))
-                        / (2 * e)))
+        plus, minus = fj(_axpy(e, tangent, params)), fj(_axpy(-e, tangent, params))
+        _finite(f"f(params + {e:g} tangent)", plus)
+        _finite(f"f(params - {e:g} tangent)", minus)
+        fd.append(float((plus - minus) / (2 * e)))
     jvp, vjp = float(jvp), float(vjp)
     rel = [abs(d - jvp) / max(abs(jvp), 1e-300) for d in fd]
     return {"value": float(value), "jvp": jvp, "vjp": vjp, "eps": list(eps), "fd": fd,

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from ..engine.core import Params, Scene, State
 from ..engine.neighbours import displacement
 from ..engine.rates import SHEPARD_FLOOR, wall_velocity
+from ..engine.validation import check_params, check_shapes
 from ..physics.boundary import no_slip_velocity
 from ..physics.kernels import get_kernel
 
@@ -56,7 +57,16 @@ def _dist(scene, a, b):
 
 
 def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls: bool = True):
-    """Shepard-interpolated velocity at ``points`` ``(M, dim)`` -> ``(M, dim)``."""
+    """Shepard-interpolated velocity at ``points`` ``(M, dim)`` -> ``(M, dim)``.
+
+    Concrete parameters and the state's shapes are checked (``ValueError``), so that an
+    observable of a bad input says so instead of returning a number.
+    """
+    check_shapes(scene, state)
+    check_params(params)
+    points = jnp.asarray(points)
+    if points.ndim != 2 or points.shape[1] != scene.dim:
+        raise ValueError(f"points must have shape (M, {scene.dim}), got shape {points.shape}")
     kern = get_kernel(scene.kernel)
     points = jnp.asarray(points, state.x.dtype)
     v = mirrored_wall_velocity(scene, state, params) if walls else state.v

@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..engine.core import Params, Scene, State
+from ..engine.ranges import concrete
+from ..engine.validation import check_shapes
 from .interpolation import sample_velocity
 from .references import ghia
 
@@ -26,6 +28,7 @@ __all__ = ["centreline_profile", "centreline_residuals", "centreline_error",
 
 def kinetic_energy(scene: Scene, state: State):
     """Kinetic energy of the fluid, 0.5 sum m |v|^2 [J] (per unit depth in 2-D)."""
+    check_shapes(scene, state)
     nf = scene.n_fluid
     return 0.5 * jnp.sum(state.m[:nf] * jnp.sum(state.v[:nf] ** 2, axis=-1))
 
@@ -57,6 +60,7 @@ def ghia_reference(re: int) -> dict:
 
 def _residuals(profile, reference: dict, components, u_scale):
     """own / U - reference for each component present; ``profile(comp, pos)`` gives own."""
+    _check_scale(u_scale)
     out = []
     for comp in components:
         if comp not in reference:
@@ -118,6 +122,13 @@ def averaged_centreline_error(scene: Scene, frames: State, params: Params, refer
     return jnp.sqrt(jnp.mean(r**2))
 
 
+def _check_scale(u_scale):
+    u = np.asarray(u_scale) if concrete(u_scale) else None
+    if u is not None and not (np.all(np.isfinite(u)) and np.all(u != 0)):
+        raise ValueError(f"the velocity scale (lid_velocity) must be finite and non-zero, got "
+                         f"lid_velocity={np.asarray(u_scale)!r}")
+
+
 def psi_min(scene: Scene, state: State, params: Params, *, n_grid: int = 33,
             length: float = 1.0, lid_velocity=None):
     """Minimum of the streamfunction (the primary vortex's strength), in units of U L.
@@ -128,6 +139,7 @@ def psi_min(scene: Scene, state: State, params: Params, *, n_grid: int = 33,
     differentiable almost everywhere (the gradient of the minimising node).
     """
     u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
+    _check_scale(u_scale)
     g = jnp.linspace(0.0, length, n_grid, dtype=state.x.dtype)
     xx, yy = jnp.meshgrid(g, g, indexing="ij")
     pts = jnp.stack([xx.ravel(), yy.ravel()], 1)

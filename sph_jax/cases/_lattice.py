@@ -9,6 +9,29 @@ import numpy as np
 from ..physics.kernels import get_kernel
 
 
+# Scene.h_max = (1 + H_HEADROOM) h: room for h to grow under a finite-difference check or an
+# optimiser step (a rollout with h past h_max freezes with Status.SMOOTHING_LENGTH). It widens
+# the grid cut-off support x h_max + skin by 5 % x support x h (the neighbour lists by ~12 %
+# in 2-D); the step cost this measured at nx = 50 is in the README's "Reliability" section.
+# The wall layers still cover the kernel: ``wall_layers`` layers reach (layers + 1/2) dx
+# from the first fluid row, past support x h_max.
+H_HEADROOM = 0.05
+
+
+def h_max_for(h: float) -> float:
+    """The ``Scene.h_max`` of a case with smoothing length ``h``: ``(1 + H_HEADROOM) h``."""
+    return (1.0 + H_HEADROOM) * h
+
+
+def override(scene, options: dict, case: str):
+    """``scene`` with Scene fields replaced from ``options`` (``ValueError`` on unknown names)."""
+    unknown = sorted(set(options) - set(type(scene).__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown {case} option(s) {unknown}; valid Scene fields are "
+                         f"{sorted(type(scene).__dataclass_fields__)}")
+    return scene.replace(**options)
+
+
 def positive(name, value):
     """Raise ``ValueError`` unless ``value`` is a finite number > 0."""
     if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)

@@ -27,7 +27,7 @@ import numpy as np
 from ..engine import neighbours as nbl
 from ..engine.core import Kind, Params, Scene, State
 from ..engine.step import stable_dt
-from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
+from ._lattice import grid_points, h_max_for, override, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "setup_thesis", "sound_speed_factor", "thesis_sound_speed_factor",
            "GHIA_VORTEX_RE100", "SCHEMES"]
@@ -141,13 +141,13 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
     scene = Scene(
         dim=2, n_fluid=len(fluid), n_wall=n_wall, n_moving=n_moving,
         box_lo=(lo, lo), box_hi=(hi, hi), periodic=(False, False), kernel=kernel,
-        h_max=h, skin=skin_factor * dx, density=density, pressure_form=pressure_form,
+        h_max=h_max_for(h), skin=skin_factor * dx, density=density, pressure_form=pressure_form,
         viscosity=True, transport_velocity=transport_velocity, body_force=False,
         wall_model="adami", gamma=gamma, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
         escape_margin=0.5 * dx,  # through the wall: past its first particle row
     )
-    scene = nbl.allocate(_override(scene, scene_options), x)
+    scene = nbl.allocate(override(scene, scene_options, "cavity"), x)
     params = Params(
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2,
@@ -156,14 +156,6 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
     state = State.create(x=x, v=np.zeros((n, 2)), rho=np.full(n, rho0),
                          m=np.full(n, rho0 * dx * dx), kind=kind)
     return scene, state, params
-
-
-def _override(scene: Scene, options: dict) -> Scene:
-    unknown = sorted(set(options) - set(Scene.__dataclass_fields__))
-    if unknown:
-        raise ValueError(f"unknown cavity option(s) {unknown}; valid Scene fields are "
-                         f"{sorted(Scene.__dataclass_fields__)}")
-    return scene.replace(**options)
 
 
 def virtual_wall_points(nx: int, length: float):
@@ -231,13 +223,13 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
     scene = Scene(
         dim=2, n_fluid=len(fluid), n_wall=len(fixed), n_moving=len(lid),
         box_lo=(-pad, -pad), box_hi=(length + pad, length + pad), periodic=(False, False),
-        kernel=kernel, h_max=h, skin=skin_factor * dx, density="normalised",
+        kernel=kernel, h_max=h_max_for(h), skin=skin_factor * dx, density="normalised",
         pressure_form="monaghan", viscosity="strain_rate", eos="artificial",
         integrator="leapfrog", transport_velocity=False, wall_model="virtual",
         wall_repulsion=True, xsph=xsph, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),  # virtual particles on the surface
     )
-    scene = nbl.allocate(_override(scene, scene_options), x)
+    scene = nbl.allocate(override(scene, scene_options, "cavity"), x)
     params = Params(
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(2), xsph_eps=xsph_eps,

@@ -19,7 +19,7 @@ from ..engine import neighbours as nbl
 from ..engine.core import Kind, Params, Scene, State
 from ..engine.step import stable_dt
 from ..physics.kernels import get_kernel
-from ._lattice import grid_points, positive, positive_int, wall_layers, with_dt
+from ._lattice import grid_points, h_max_for, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "analytic_velocity"]
 
@@ -80,7 +80,7 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     scene = Scene(
         dim=2, n_fluid=len(fluid), n_wall=2 * len(bottom), n_moving=0,
         box_lo=(0.0, -layers * dx), box_hi=(nl * dx, width + layers * dx),
-        periodic=(True, False), kernel=kernel, h_max=h, skin=0.3 * dx,
+        periodic=(True, False), kernel=kernel, h_max=h_max_for(h), skin=0.3 * dx,
         viscosity=True, transport_velocity=transport_velocity, body_force=True,
         wall_model="adami", gamma=1.0, fluid_lo=(0.0, 0.0), fluid_hi=(nl * dx, width),
         density=density, pressure_form=pressure_form,

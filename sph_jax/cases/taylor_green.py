@@ -28,7 +28,7 @@ from ..engine import neighbours as nbl
 from ..engine.core import Kind, Params, Scene, State
 from ..engine.rollouts import relax
 from ..engine.step import stable_dt
-from ._lattice import grid_points, positive, positive_int, with_dt
+from ._lattice import grid_points, h_max_for, override, positive, positive_int, with_dt
 
 __all__ = ["setup", "analytic_velocity", "analytic_pressure", "decay_factor", "decay_diagnostics"]
 
@@ -58,7 +58,7 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
           c0_factor: float = 10.0, pb_factor: float = 1.0, cfl: float = 0.9,
           rho0: float = 1.0, u0: float = 1.0, transport_velocity: bool = True,
           density: str = "summation", perturbation: float = 0.3, relax_steps: int = 1000,
-          seed: int = 0):
+          seed: int = 0, **scene_options):
     """Scene, state and params of the periodic Taylor-Green vortex.
 
     Args:
@@ -66,6 +66,8 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
       perturbation: random displacement of the initial lattice, in units of dx.
       relax_steps: steps of ``sph_jax.relax`` applied to the (perturbed)
         lattice before the exact velocity is imposed at the relaxed positions.
+      scene_options: other ``Scene`` fields (the toolbox's options: kernel forms,
+        integrator, ...); the relaxation runs with them too.
     """
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
@@ -81,10 +83,10 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
     n = len(x)
     c0 = c0_factor * u0
     scene = Scene(dim=2, n_fluid=n, box_lo=(0.0, 0.0), box_hi=(1.0, 1.0), periodic=(True, True),
-                  kernel=kernel, h_max=h, skin=0.3 * dx, viscosity=True,
+                  kernel=kernel, h_max=h_max_for(h), skin=0.3 * dx, viscosity=True,
                   transport_velocity=transport_velocity, body_force=False, wall_model="none",
                   density=density)
-    scene = nbl.allocate(scene, x)
+    scene = nbl.allocate(override(scene, scene_options, "taylor_green"), x)
     params = Params(h=h, c0=c0, nu=u0 / re, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.zeros(2), p_background=pb_factor * rho0 * c0**2)
     params = with_dt(params, stable_dt(scene, params, u0, cfl=cfl))

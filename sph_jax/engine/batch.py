@@ -29,6 +29,7 @@ from . import neighbours as nbl
 from .core import Params, Scene, State
 from .rollouts import initialise, scan_steps
 from .step import complete, drift, make_step
+from .validation import check_batch, check_params, check_state, check_steps
 
 __all__ = ["batch_params", "stack_params", "batch_size", "sweep", "default_mode", "MODES"]
 
@@ -158,8 +159,6 @@ def default_mode() -> str:
 
 
 
-@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
-                                             "fresh", "mode", "mesh"))
 def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
           save_every: int | None = None, save_fn=None, active=None, fresh: bool = True,
           mode: str | None = None, mesh: Mesh | None = None):
@@ -185,15 +184,32 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
       mesh: a 1-D ``Mesh`` with axis "batch": members are split over its devices
         with ``jax.shard_map`` (B must be a multiple of the device count).
       save_every, save_fn, fresh: as in ``simulate``.
+
+    Concrete inputs are checked as in ``simulate`` (``ValueError``: every member's
+    parameters, a batch axis on every ``Params`` leaf, the step counts); a traced invalid
+    member sets its own ``Status`` bit and is frozen while the others go on.
+
     Returns:
       ``(final_states, frames)`` with a leading batch axis (frames: ``(n_frames, B, ...)``).
     """
     mode = default_mode() if mode is None else mode
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)} or None, got mode={mode!r}")
-    if save_every is not None and (save_every < 1 or n_steps % save_every):
-        raise ValueError(
-            f"save_every must divide n_steps, got save_every={save_every}, n_steps={n_steps}")
+    check_steps(n_steps, save_every)
+    b = check_batch(params_batch, state)
+    if state.x.ndim == 2:
+        check_state(scene, state, margin=scene.escape_margin)
+    check_params(params_batch)  # concrete leaves: every member
+    if active is not None and np.shape(active) != (b,):
+        raise ValueError(f"active must have shape ({b},), got shape {np.shape(active)}")
+    return _sweep(scene, state, params_batch, n_steps, save_every=save_every, save_fn=save_fn,
+                  active=active, fresh=fresh, mode=mode, mesh=mesh)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
+                                             "fresh", "mode", "mesh"))
+def _sweep(scene, state, params_batch, n_steps, *, save_every, save_fn, active, fresh, mode,
+           mesh):
     b = batch_size(params_batch)
     if state.x.ndim == 2:
         state = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b,) + a.shape), state)

@@ -24,8 +24,8 @@ from jax import Array
 from ..physics.kernels import get_kernel
 from .ranges import check_params
 
-__all__ = ["Kind", "Status", "OVERFLOW", "Scene", "Params", "State", "describe_status",
-           "SimulationError"]
+__all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "Scene", "Params",
+           "State", "describe_status", "first_cause", "SimulationError"]
 
 
 class Kind(enum.IntEnum):
@@ -37,7 +37,15 @@ class Kind(enum.IntEnum):
 
 
 class Status(enum.IntFlag):
-    """Error bits OR-ed into ``State.status`` during a run (checked on the host)."""
+    """Error bits OR-ed into ``State.status`` during a run (checked on the host).
+
+    A step that sets any bit freezes the state at the last good step (``fail_step``
+    records the first bad one). ``describe_status`` and ``first_cause`` read the bits
+    in ``CAUSE_ORDER``: bad input first (invalid parameters, time running backwards: they
+    make everything after them wrong, NaNs included), then non-finite values and the
+    physical blow-ups, buffer overflows last, because a blow-up usually overflows the
+    buffers too.
+    """
 
     OK = 0
     NEIGHBOUR_OVERFLOW = 1
@@ -46,16 +54,34 @@ class Status(enum.IntFlag):
     DENSITY_RANGE = 8
     ESCAPED = 16
     SMOOTHING_LENGTH = 32
+    INVALID_PARAMS = 64
+    TIME_REVERSED = 128
+    COINCIDENT = 256
 
 
 _STATUS_TEXT = {
-    Status.NEIGHBOUR_OVERFLOW: "neighbour list overflow (more neighbours than capacity)",
-    Status.CELL_OVERFLOW: "cell list overflow (more particles in a cell than capacity)",
+    Status.INVALID_PARAMS: "invalid parameter (non-finite, or outside its valid range: "
+                           "engine.ranges.PARAM_RULES)",
+    Status.TIME_REVERSED: "time step dt <= 0 (time would stand still or run backwards)",
     Status.NONFINITE: "non-finite value (NaN/inf) in positions, velocities or density",
     Status.DENSITY_RANGE: "density ratio rho/rho0 outside the allowed range",
+    Status.COINCIDENT: "two particles (nearly) coincident: closer than "
+                       "Scene.coincident_fraction x their spacing",
     Status.ESCAPED: "fluid particle left the domain (through a wall)",
     Status.SMOOTHING_LENGTH: "smoothing length grew past Scene.h_max (grid cut-off too short)",
+    Status.CELL_OVERFLOW: "cell list overflow (more particles in a cell than capacity)",
+    Status.NEIGHBOUR_OVERFLOW: "neighbour list overflow (more neighbours than capacity)",
 }
+
+# the fixed priority in which causes are reported (the first is the cause)
+CAUSE_ORDER = tuple(_STATUS_TEXT)
+
+# the default Scene.coincident_fraction: a pair closer than this fraction of the particle
+# spacing (m / rho)^(1/dim) sets Status.COINCIDENT. Kernel gradients vanish at r = 0 (every
+# kernel here is smooth there), so such a pair feels almost no force apart: two particles
+# acting as one. 1e-3 and not more: pairs of the thesis scheme (no transport velocity) pass
+# each other at 0.0145 dx and part again (Re = 1, nx = 20, near step 676)
+COINCIDENT_FRACTION = 1e-3
 
 
 # the bits the host driver mends by growing buffers (and rerunning the chunk)
@@ -71,11 +97,22 @@ class SimulationError(RuntimeError):
 
 
 def describe_status(code: int) -> str:
-    """Human-readable text for a ``Status`` bit mask."""
+    """Human-readable text for a ``Status`` bit mask: the cause first (``CAUSE_ORDER``),
+    then the other bits set, e.g. the overflow a blow-up brought with it."""
     code = int(code)
     if code == 0:
         return "ok"
-    return "; ".join(t for bit, t in _STATUS_TEXT.items() if code & bit)
+    texts = [t for bit, t in _STATUS_TEXT.items() if code & bit]
+    unknown = code & ~sum(int(b) for b in CAUSE_ORDER)
+    if unknown:
+        texts.append(f"unknown status bits {unknown}")
+    return texts[0] + (f" (also set: {'; '.join(texts[1:])})" if len(texts) > 1 else "")
+
+
+def first_cause(code: int) -> Status:
+    """The bit of ``code`` reported as the cause (``CAUSE_ORDER``); ``Status.OK`` for 0."""
+    code = int(code)
+    return next((bit for bit in CAUSE_ORDER if code & bit), Status.OK)
 
 
 DENSITY_SCHEMES = ("summation", "continuity", "normalised")
@@ -157,6 +194,9 @@ class Scene:
       density_bounds: allowed rho/rho0 range; outside it the run is stopped.
       fluid_lo, fluid_hi: region fluid must stay in on walled axes (default: box),
         i.e. the wall surfaces; the initial fluid must lie inside it.
+      coincident_fraction: a pair of particles closer than this fraction of their spacing
+        (m / rho)^(1/dim) sets ``Status.COINCIDENT`` (default ``COINCIDENT_FRACTION``);
+        0 switches the check off (not traced).
       escape_margin: how far [m] past ``fluid_lo`` / ``fluid_hi`` a fluid particle
         must be to count as gone through a wall (``Status.ESCAPED``). The cavity
         uses half a spacing: past the first row of wall particles. A particle that
@@ -199,6 +239,7 @@ class Scene:
     fluid_lo: tuple | None = None
     fluid_hi: tuple | None = None
     escape_margin: float = 0.0
+    coincident_fraction: float = COINCIDENT_FRACTION
 
     def __post_init__(self):
         if self.viscosity is True or self.viscosity is False:  # old boolean spelling
@@ -227,6 +268,9 @@ class Scene:
         if not self.escape_margin >= 0:
             raise ValueError(
                 f"escape_margin must be >= 0, got escape_margin={self.escape_margin!r}")
+        if not 0 <= self.coincident_fraction < 1:
+            raise ValueError(f"coincident_fraction must be in [0, 1), got "
+                             f"coincident_fraction={self.coincident_fraction!r}")
         if self.skin < 0:
             raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
         for name in ("neighbour_capacity", "cell_capacity"):
@@ -250,6 +294,19 @@ class Scene:
                     f"a periodic axis needs at least 3 grid cells: box length on axis {ax} is "
                     f"{self.box_hi[ax] - self.box_lo[ax]}, cut-off is {self.cutoff}"
                 )
+
+    @property
+    def used_params(self) -> tuple:
+        """The ``Params`` leaves this scene's step reads (the others are not traced)."""
+        names = ["h", "c0", "nu", "rho0", "lid_velocity", "dt", "p_offset"]
+        for on, more in ((self.body_force, ("body_force",)),
+                         (self.artificial_viscosity, ("alpha", "beta")),
+                         (self.transport_velocity, ("p_background",)),
+                         (self.xsph, ("xsph_eps",)),
+                         (self.wall_repulsion, ("repulsion_strength", "repulsion_radius"))):
+            if on:
+                names.extend(more)
+        return tuple(names)
 
     @property
     def fluid_bounds(self) -> tuple:

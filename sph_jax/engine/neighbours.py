@@ -98,7 +98,7 @@ def displacement(scene: Scene, xi: Array, xj: Array) -> Array:
 
 
 def _cell_coords(scene: Scene, x: Array) -> Array:
-    shape = np.asarray(scene.grid_shape)
+    shape = np.asarray(scene.grid_shape, np.int32)
     lo = jnp.asarray(scene.box_lo, x.dtype)
     width = jnp.asarray((np.subtract(scene.box_hi, scene.box_lo)) / shape, x.dtype)
     c = jnp.floor((x - lo) / width).astype(jnp.int32)
@@ -108,20 +108,20 @@ def _cell_coords(scene: Scene, x: Array) -> Array:
 
 
 def _strides(scene: Scene) -> np.ndarray:
-    shape = np.asarray(scene.grid_shape)
+    shape = np.asarray(scene.grid_shape, np.int32)
     return np.cumprod((1,) + tuple(shape[::-1][:-1]))[::-1].astype(np.int32)
 
 
 def _candidates(scene: Scene, x: Array):
     """Candidate neighbours from the 3^dim surrounding cells. ``(N, 3^dim * C)``."""
     n = x.shape[0]
-    shape = np.asarray(scene.grid_shape)
+    shape = np.asarray(scene.grid_shape, np.int32)
     n_cells = int(np.prod(shape))
     cap = scene.cell_capacity
     c = _cell_coords(scene, x)
     strides = _strides(scene)
     flat = (c * strides).sum(-1)
-    order = jnp.argsort(flat)
+    order = jnp.argsort(flat).astype(jnp.int32)
     sorted_cells = flat[order]
     cells = jnp.arange(n_cells, dtype=flat.dtype)
     start = jnp.searchsorted(sorted_cells, cells, side="left")
@@ -250,7 +250,7 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape != (scene.n, scene.dim):
         raise ValueError(f"x must have shape {(scene.n, scene.dim)}, got x.shape={x.shape}")
-    shape = np.asarray(scene.grid_shape)
+    shape = np.asarray(scene.grid_shape, np.int32)
     width = np.subtract(scene.box_hi, scene.box_lo) / shape
     c = np.floor((x - np.asarray(scene.box_lo)) / width).astype(np.int64)
     c = np.where(scene.periodic, np.mod(c, shape), np.clip(c, 0, shape - 1))

@@ -9,9 +9,10 @@ wrong there.
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["check_params", "PARAM_RULES", "concrete"]
+__all__ = ["check_params", "PARAM_RULES", "concrete", "traced_violations"]
 
 
 def concrete(x):
@@ -50,3 +51,23 @@ def check_params(params) -> None:
 
 def _show(v):
     return repr(float(v)) if v.ndim == 0 else np.array2string(v, threshold=6)
+
+
+def traced_violations(params, names):
+    """``(invalid, backwards)``: jnp bools for the step's status bits (values under jit).
+
+    ``invalid``: a leaf of ``names`` (``Scene.used_params``: leaves of terms that are off
+    are not traced) non-finite or outside its ``PARAM_RULES`` range (dt's sign aside);
+    ``backwards``: a finite dt <= 0, time standing still or running backwards. The same
+    rules as ``check_params``, for values that arrive traced or through ``eqx.tree_at``
+    (which skips ``Params.__check_init__``).
+    """
+    invalid = jnp.zeros((), bool)
+    for name in names:
+        v = jnp.asarray(getattr(params, name))
+        invalid = invalid | ~jnp.all(jnp.isfinite(v))
+        if name in PARAM_RULES and name != "dt":
+            invalid = invalid | ~jnp.all(PARAM_RULES[name][0](v))
+    dt = jnp.asarray(params.dt)
+    backwards = jnp.isfinite(dt) & (dt <= 0)
+    return invalid, backwards

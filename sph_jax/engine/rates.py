@@ -49,10 +49,10 @@ from ..physics.terms import (
     wall_pair_geometry,
 )
 from . import neighbours as nbl
-from .core import Kind, Params, Scene, State
+from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "SHEPARD_FLOOR"]
+           "wall_velocity", "coincidence", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -310,6 +310,22 @@ def energy(scene: Scene, params: Params, f: _Fluid, eps, cons, visc, v_j):
     return dedt
 
 
+def coincidence(scene: Scene, f: _Fluid, m_f):
+    """``Status.COINCIDENT`` (int32 scalar) when a fluid particle has a neighbour (fluid or
+    wall) closer than ``Scene.coincident_fraction`` x its spacing (m_i / rho_i)^(1/dim).
+
+    Kernel gradients vanish at r = 0 (``terms.pair_geometry`` gives coincident pairs none),
+    so such a pair feels no force apart: it moves as one particle for ever, a silently
+    wrong discretisation rather than a blow-up.
+    """
+    if not scene.coincident_fraction:
+        return jnp.zeros((), jnp.int32)
+    r2 = jnp.sum(f.pairs.xij * f.pairs.xij, axis=-1)
+    spacing2 = (m_f / f.rho) ** (2.0 / scene.dim)
+    close = f.pairs.mask & (r2 < scene.coincident_fraction**2 * spacing2[:, None])
+    return jnp.where(jnp.any(close), int(Status.COINCIDENT), 0).astype(jnp.int32)
+
+
 def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
                    kick: float = 0.5, v_eval=None, rho_eval=None) -> State:
     """Densities, pressures and rates at ``state.x``: the stages above, in order.
@@ -325,7 +341,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
       rho_eval: fluid density for the pressure (leap-frog prediction), default
         the new density.
     Returns the state with ``rho, p, dvdt, dvtdt, drhodt, dedt, v_xsph`` (and
-    the walls' velocity) updated.
+    the walls' velocity) updated, and ``Status.COINCIDENT`` OR-ed into ``status``.
     """
     n, nf, dim = scene.n, scene.n_fluid, scene.dim
     nw = n - nf
@@ -351,5 +367,6 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dvdt=jnp.concatenate([dvdt, zw]), dvtdt=jnp.concatenate([dvtdt, zw]),
         drhodt=jnp.concatenate([f.drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
         h=state.h, v_xsph=v_xsph,
-        t=state.t, step=state.step, status=state.status, fail_step=state.fail_step,
+        t=state.t, step=state.step, status=state.status | coincidence(scene, f, state.m[:nf]),
+        fail_step=state.fail_step,
     )

@@ -23,9 +23,11 @@ import jax.numpy as jnp
 
 from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
-from .core import Params, Scene, State
+from .core import Params, Scene, State, Status
+from .ranges import traced_violations
 from .rates import evaluate_rates
 from .step import make_step
+from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps", "CHECKPOINTS"]
 
@@ -34,7 +36,9 @@ def initialise(scene: Scene, state: State, params: Params):
     """Build the neighbour list and evaluate densities and rates at ``state``.
 
     A variable smoothing length starts from ``Params.h`` (thesis 5.2) or from
-    the initial density (5.1); walls keep ``Params.h``.
+    the initial density (5.1); walls keep ``Params.h``. Coincident particles and
+    invalid parameters set their ``Status`` bits here, with ``fail_step`` the
+    state's own step.
     """
     nf = scene.n_fluid
     if scene.smoothing_length != "constant":
@@ -44,15 +48,29 @@ def initialise(scene: Scene, state: State, params: Params):
                                                             state.rho[:nf], scene.dim))
         state = eqx.tree_at(lambda s: s.h, state, h)
     nl = nbl.build(scene, state.x)
-    return evaluate_rates(scene, state, nl, params, state.rho[:nf], kick=0.0), nl
+    out = evaluate_rates(scene, state, nl, params, state.rho[:nf], kick=0.0)
+    # what is wrong from the start (coincident particles, invalid parameters) fails at the
+    # state's own step: the first step then keeps it frozen
+    invalid, backwards = traced_violations(params, scene.used_params)
+    bits = ((out.status & ~state.status)
+            | jnp.where(invalid, int(Status.INVALID_PARAMS), 0)
+            | jnp.where(backwards, int(Status.TIME_REVERSED), 0)).astype(jnp.int32)
+    fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step, state.fail_step)
+    return eqx.tree_at(lambda s: (s.status, s.fail_step), out,
+                       (state.status | bits, fail_step)), nl
 
 
-@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
-                                             "checkpoint", "fresh"))
 def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
              save_every: int | None = None, save_fn: Callable | None = None,
              checkpoint: bool = False, fresh: bool = True):
     """Advance ``state`` by ``n_steps`` steps.
+
+    Concrete inputs are checked first (``validation.check_rollout``: a ``ValueError``
+    naming the argument, its value and the valid range, also for a ``Params`` changed
+    with ``eqx.tree_at``, which skips ``Params.__check_init__``). Traced inputs (under
+    ``jit``, ``grad``, ``vmap``) cannot be: an invalid one sets a ``Status`` bit and
+    freezes the state (``State.status``; look at it, or wrap the objective in
+    ``analysis.gradients.checked``).
 
     Args:
       scene: static scene (hashable; a change recompiles).
@@ -78,6 +96,14 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
     """
     if checkpoint not in CHECKPOINTS:
         raise ValueError(f"checkpoint must be one of {CHECKPOINTS}, got checkpoint={checkpoint!r}")
+    check_rollout(scene, state, params, n_steps, save_every)
+    return _simulate(scene, state, params, n_steps, save_every=save_every, save_fn=save_fn,
+                     checkpoint=checkpoint, fresh=fresh)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
+                                             "checkpoint", "fresh"))
+def _simulate(scene, state, params, n_steps, *, save_every, save_fn, checkpoint, fresh):
     step = make_step(scene)
     if checkpoint:
         step = jax.checkpoint(step)
@@ -147,7 +173,6 @@ def scan_steps(step, carry, n_steps: int, save_every: int | None, save_fn=None):
     return jax.lax.scan(outer, carry, None, length=n_steps // save_every)
 
 
-@functools.partial(jax.jit, static_argnames=("scene", "n_steps"))
 def relax(scene: Scene, state: State, params: Params, n_steps: int) -> State:
     """Relax fluid positions towards a uniform, isotropic distribution.
 
@@ -157,7 +182,14 @@ def relax(scene: Scene, state: State, params: Params, n_steps: int) -> State:
     is a poor start for strongly straining flows: a uniformly strained lattice
     feels no background-pressure correction (sum_j grad W_ij = 0 by symmetry)
     and eventually buckles. Returns the relaxed state with zero fluid velocity.
+    Concrete inputs are checked as in ``simulate``.
     """
+    check_rollout(scene, state, params, n_steps)
+    return _relax(scene, state, params, n_steps)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "n_steps"))
+def _relax(scene, state, params, n_steps):
     nf = scene.n_fluid
     step = make_step(scene)
 

@@ -42,6 +42,7 @@ import numpy as np
 from ..physics.corrections import smoothing_length_from_density, smoothing_length_rate
 from . import neighbours as nbl
 from .core import Params, Scene, State, Status
+from .ranges import traced_violations
 from .rates import evaluate_rates, wall_velocity
 
 __all__ = ["make_step", "drift", "complete", "evaluate_rates", "stable_dt", "wall_velocity",
@@ -85,7 +86,9 @@ def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
 
 
 def check_status(scene: Scene, state: State, params: Params, nl_status):
-    """Status bits of a fresh state: non-finite values, density range, escape, overflow."""
+    """Status bits of a fresh state: non-finite values, invalid parameters, dt <= 0, density
+    range, escape, h past the grid, overflow (``Status.COINCIDENT`` comes from the rates,
+    which have the pair distances)."""
     nf = scene.n_fluid
     x, v, rho = state.x[:nf], state.v[:nf], state.rho[:nf]
     finite = jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(v)) & jnp.all(jnp.isfinite(rho))
@@ -102,8 +105,11 @@ def check_status(scene: Scene, state: State, params: Params, nl_status):
     h_top = jnp.max(state.h[:nf]) if scene.smoothing_length != "constant" else params.h
     too_long = h_top > scene.h_max * (1.0 + 1e-6)
     nl_status = nl_status | jnp.where(too_long & finite, int(Status.SMOOTHING_LENGTH), 0)
+    invalid, backwards = traced_violations(params, scene.used_params)
     bits = (nl_status
             | jnp.where(finite, 0, int(Status.NONFINITE))
+            | jnp.where(invalid, int(Status.INVALID_PARAMS), 0)
+            | jnp.where(backwards, int(Status.TIME_REVERSED), 0)
             | jnp.where(dens_bad & finite, int(Status.DENSITY_RANGE), 0)
             | jnp.where(escaped & finite, int(Status.ESCAPED), 0))
     return bits.astype(jnp.int32)
@@ -176,7 +182,7 @@ def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_sta
         if scene.energy:
             kw["e"] = new.e.at[:nf].add(kc * dt * new.dedt[:nf])
     new = _set(new, t=state.t + dt, step=state.step + 1, **kw)
-    bits = check_status(scene, new, params, nl.status)
+    bits = check_status(scene, new, params, nl.status) | (new.status & ~state.status)
     failed = (state.status != 0) | (bits != 0)
     out = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), state, new)
     fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step + 1, state.fail_step)
