@@ -8,7 +8,6 @@ import numpy as np
 
 from ..physics.kernels import get_kernel
 
-
 # Scene.h_max = (1 + H_HEADROOM) h: room for h to grow under a finite-difference check or an
 # optimiser step (a rollout with h past h_max freezes with Status.SMOOTHING_LENGTH). It widens
 # the grid cut-off support x h_max + skin by 5 % x support x h (the neighbour lists by ~12 %
