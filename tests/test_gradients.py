@@ -84,7 +84,11 @@ def test_observables_agree_with_the_analysis():
     # same grid and paths; the analysis refines the minimum by a quadratic fit
     assert float(psi_min(scene, s, params)) == pytest.approx(a["psi_min"], rel=0.03)
     g = jax.grad(lambda p: psi_min(scene, s, p))(params)
-    assert np.isfinite(float(g.h)) and float(g.h) != 0.0
+    eps = 1e-6 * float(params.h)  # d psi_min / d h (the interpolation's kernel width)
+    fd = [float(psi_min(scene, s, eqx.tree_at(lambda p: p.h, params, params.h + e)))
+          for e in (eps, -eps)]
+    assert float(g.h) == pytest.approx((fd[0] - fd[1]) / (2 * eps), rel=1e-5)
+    assert abs(float(g.h)) > 1e-3 * abs(a["psi_min"]) / float(params.h)  # not a zero
 
 
 @pytest.mark.slow

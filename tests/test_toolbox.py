@@ -2,6 +2,8 @@
 Taylor-Green decay rate, conservation of momentum and energy, impermeable walls), options that
 are off are not traced, and the terms reproduce what they approximate."""
 
+import json
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -10,6 +12,7 @@ import pytest
 
 import sph_jax
 from sph_jax.cases import cavity, taylor_green
+from sph_jax.engine.core import Status
 from sph_jax.engine import neighbours as nbl
 from sph_jax.engine.rollouts import initialise
 from sph_jax.engine.step import complete, drift
@@ -336,7 +339,9 @@ def test_cli_thesis_scheme(tmp_path):
 
     rc = main(["cavity", "--scheme", "thesis", "--re", "1", "--nx", "12", "--out",
                str(tmp_path), "--t-end", "0.05", "--no-progress"])
-    assert rc == 0 and (tmp_path / "summary.json").exists()
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert rc == 0 and s["status"] == "completed" and s["scheme"] == "thesis", s
+    assert s["psi_min"] < 0  # the lid (moving +x) drives a clockwise circulation
 
 
 def test_poiseuille_with_the_thesis_ingredients():
@@ -391,14 +396,39 @@ def test_thesis_sound_speed_rule():
     assert float(p.c0) == pytest.approx(10 ** 0.5 * 0.1)
 
 
-def test_virtual_wall_model_and_repulsion_change_the_thesis_result():
-    scene, state, params = cavity.setup(re=1.0, nx=12, scheme="thesis")
-    ref = _run(scene, state, params, 200)
-    nf = scene.n_fluid
-    for kw in (dict(wall_repulsion=False), dict(wall_model="none", wall_repulsion=False)):
-        s2, st2, p2 = cavity.setup(re=1.0, nx=12, scheme="thesis", **kw)
-        out, _ = sph_jax.simulate(s2, st2, p2, 200)
-        assert float(jnp.max(jnp.abs(out.v[:nf] - ref.v[:nf]))) > 1e-9, kw
+def _top_row_speed(scene, out, params):
+    """Mean u / U of the top fluid row's middle half and Stokes' first problem there: an
+    impulsively started plate gives u / U = erfc(d / (2 sqrt(nu t))) at depth d
+    (Stokes 1851; Schlichting, Boundary-Layer Theory, sec. 5.3), which the lid's middle
+    follows while the diffused depth 2 sqrt(nu t) = 0.2 L is small against L."""
+    from math import erfc, sqrt
+
+    nf, length = scene.n_fluid, scene.fluid_bounds[1][1]
+    x, v = np.asarray(out.x[:nf]), np.asarray(out.v[:nf])
+    row = (np.abs(x[:, 1] - length * (1 - 0.5 / 12)) < 0.5 * length / 12) \
+        & (x[:, 0] > 0.25 * length) & (x[:, 0] < 0.75 * length)
+    nu_t = float(params.nu) * float(out.t)
+    exact = np.mean([erfc((length - y) / (2 * sqrt(nu_t))) for y in x[row, 1]])
+    return float(v[row, 0].mean() / params.lid_velocity), exact
+
+
+def test_virtual_walls_carry_the_lid_and_the_repulsion_keeps_the_fluid_in():
+    """The thesis's virtual wall particles (Liu & Liu 2003 sec. 4.4.3) drive the fluid below
+    the lid as Stokes' first problem does (0.634 against 0.610 at t = 0.01 L^2/nu, nx = 12);
+    without a wall model the lid barely drags it (0.246). Without the repulsive force
+    (Monaghan 1994 eq. 4.1) a fluid particle leaves through a wall within 400 steps."""
+    speeds = {}
+    for model in ("virtual", "none"):
+        scene, state, params = cavity.setup(re=1.0, nx=12, scheme="thesis", wall_model=model,
+                                            wall_repulsion=False)
+        speeds[model] = _top_row_speed(scene, _run(scene, state, params, 200), params)
+    (virtual, exact), (none, _) = speeds["virtual"], speeds["none"]
+    assert abs(virtual - exact) < 0.05 and none < 0.5 * exact, speeds
+    for repulsion in (True, False):
+        scene, state, params = cavity.setup(re=1.0, nx=12, scheme="thesis",
+                                            wall_repulsion=repulsion)
+        out, _ = sph_jax.simulate(scene, state, params, 400)
+        assert bool(int(out.status) & Status.ESCAPED) == (not repulsion), repulsion
 
 
 def test_time_step_rules():
