@@ -12,8 +12,8 @@ import pytest
 
 import sph_jax
 from sph_jax.cases import cavity, taylor_green
-from sph_jax.engine.core import Status
 from sph_jax.engine import neighbours as nbl
+from sph_jax.engine.core import Status
 from sph_jax.engine.rollouts import initialise
 from sph_jax.engine.step import complete, drift
 from sph_jax.physics.corrections import (
