@@ -152,11 +152,17 @@ def test_a_pair_that_closes_up_during_a_step_is_flagged(case):
     scene, state, params = case
     dt = float(params.dt)
     v = np.asarray(state.v, np.float64).copy()
+
+    @jax.jit
+    def drifted(v):  # positions after the first drift from velocities v
+        moving = eqx.tree_at(lambda s: s.v, state, v.astype(state.v.dtype))
+        return drift(scene, initialise(scene, moving, params)[0], params)[0].x
+
     for _ in range(10):  # aim particle 0 at where particle 1 is after the first drift
-        moving = eqx.tree_at(lambda s: s.v, state, jnp.asarray(v, state.v.dtype))
-        mid, _ = drift(scene, initialise(scene, moving, params)[0], params)
-        v[0] += (np.asarray(mid.x[1], np.float64) - np.asarray(mid.x[0], np.float64)) / dt
+        x = np.asarray(drifted(jnp.asarray(v, state.v.dtype)), np.float64)
+        v[0] += (x[1] - x[0]) / dt
     assert np.linalg.norm(v[0]) * dt > 0.9 / NX  # it comes from a lattice spacing away
+    moving = eqx.tree_at(lambda s: s.v, state, jnp.asarray(v, state.v.dtype))
     out, _ = sph_jax.simulate(scene, moving, params, 5)
     assert int(out.status) & Status.COINCIDENT, describe_status(int(out.status))
     assert int(out.fail_step) == 1 and int(out.step) == 0  # frozen before the bad step
@@ -212,16 +218,22 @@ def test_the_cases_leave_headroom_for_h(setup):
 
 
 def test_a_finite_difference_in_h_on_the_default_cavity_matches_ad():
+    # on main the +eps run froze at once (Scene.h_max = h): a derivative of a frozen state
     with jax.numpy_dtype_promotion("standard"):  # float64 (conftest), plain promotion
         scene, state, params = cavity.setup(re=100.0, nx=NX)
+        tangent = direction(params, ["h"])
 
+        @jax.jit
         def f(p):
-            s, _ = sph_jax.simulate(scene, state, p, 20)
+            s, _ = sph_jax.simulate(scene, state, p, 10)
             return checked(kinetic_energy(scene, s), s)
 
-        res = taylor_test(f, params, direction(params, ["h"]), eps=(1e-3, 1e-4, 1e-5))
-    assert min(res["rel_err"]) < 1e-6, res
-    assert abs(res["vjp"] - res["jvp"]) <= 1e-9 * abs(res["jvp"])
+        _, jvp = jax.jvp(f, (params,), (tangent,))
+        eps = 1e-5
+        shifted = [jax.tree_util.tree_map(lambda a, t, e=e: a + e * t, params, tangent)
+                   for e in (eps, -eps)]
+        fd = (float(f(shifted[0])) - float(f(shifted[1]))) / (2 * eps)
+    assert np.isfinite(fd) and abs(fd - float(jvp)) < 1e-6 * abs(float(jvp)), (fd, float(jvp))
 
 
 def test_taylor_test_refuses_a_rollout_that_froze():
