@@ -17,8 +17,7 @@ from sph_jax.analysis.observables import centreline_error, ghia_reference, kinet
 from sph_jax.cases import H_HEADROOM, cavity, poiseuille, taylor_green
 from sph_jax.engine.batch import batch_params, sweep
 from sph_jax.engine.core import COINCIDENT_FRACTION, Status, describe_status, first_cause
-from sph_jax.engine.rollouts import initialise, relax
-from sph_jax.engine.step import drift
+from sph_jax.engine.rollouts import relax
 from sph_jax.jobs.base import cast
 
 NX = 8
@@ -148,24 +147,20 @@ def test_coincident_particles_are_flagged(case, gap):
     assert int(out.fail_step) == 0
 
 
-def test_a_pair_that_closes_up_during_a_step_is_flagged(case):
+@pytest.mark.parametrize("parting", [False, True])
+def test_a_pair_moving_together_is_flagged_and_one_passing_by_is_not(case, parting):
     scene, state, params = case
-    dt = float(params.dt)
-    v = np.asarray(state.v, np.float64).copy()
-
-    @jax.jit
-    def drifted(v):  # positions after the first drift from velocities v
-        moving = eqx.tree_at(lambda s: s.v, state, v.astype(state.v.dtype))
-        return drift(scene, initialise(scene, moving, params)[0], params)[0].x
-
-    for _ in range(10):  # aim particle 0 at where particle 1 is after the first drift
-        x = np.asarray(drifted(jnp.asarray(v, state.v.dtype)), np.float64)
-        v[0] += (x[1] - x[0]) / dt
-    assert np.linalg.norm(v[0]) * dt > 0.9 / NX  # it comes from a lattice spacing away
-    moving = eqx.tree_at(lambda s: s.v, state, jnp.asarray(v, state.v.dtype))
+    dx, dt = 1.0 / NX, float(params.dt)
+    x, v = np.asarray(state.x).copy(), np.asarray(state.v).copy()
+    x[1] = x[0] + [0.5 * COINCIDENT_FRACTION * dx, 0.0]
+    v[0] = v[1] = [0.0, 0.3]  # the pair moves as one particle ...
+    if parting:  # ... or passes by: 0.02 dx apart after one step
+        v[1] = [0.02 * dx / dt, 0.3]
+    moving = eqx.tree_at(lambda s: (s.x, s.v), state,
+                         (jnp.asarray(x, state.x.dtype), jnp.asarray(v, state.v.dtype)))
     out, _ = sph_jax.simulate(scene, moving, params, 5)
-    assert int(out.status) & Status.COINCIDENT, describe_status(int(out.status))
-    assert int(out.fail_step) == 1 and int(out.step) == 0  # frozen before the bad step
+    assert bool(int(out.status) & Status.COINCIDENT) == (not parting), \
+        describe_status(int(out.status))
 
 
 def test_a_perturbed_lattice_is_not_flagged(case):

@@ -17,9 +17,19 @@ from ..physics.kernels import get_kernel
 H_HEADROOM = 0.05
 
 
-def h_max_for(h: float) -> float:
-    """The ``Scene.h_max`` of a case with smoothing length ``h``: ``(1 + H_HEADROOM) h``."""
-    return (1.0 + H_HEADROOM) * h
+def h_max_for(h: float, *, kernel: str | None = None, skin: float = 0.0,
+              period: float | None = None) -> float:
+    """The ``Scene.h_max`` of a case with smoothing length ``h``: ``(1 + H_HEADROOM) h``.
+
+    With a periodic axis of length ``period`` the grid needs three cells of
+    ``support x h_max + skin`` along it, so the headroom shrinks (to none) where the box is
+    too small for it; an ``h`` that does not fit at all is the Scene's error, as before.
+    """
+    h_max = (1.0 + H_HEADROOM) * h
+    if period is not None:
+        fits = (period / 3.0 - skin) / get_kernel(kernel).support * (1 - 1e-12)
+        h_max = max(h, min(h_max, fits))
+    return h_max
 
 
 def override(scene, options: dict, case: str):

@@ -80,7 +80,8 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     scene = Scene(
         dim=2, n_fluid=len(fluid), n_wall=2 * len(bottom), n_moving=0,
         box_lo=(0.0, -layers * dx), box_hi=(nl * dx, width + layers * dx),
-        periodic=(True, False), kernel=kernel, h_max=h_max_for(h), skin=0.3 * dx,
+        periodic=(True, False), kernel=kernel, skin=0.3 * dx,
+        h_max=h_max_for(h, kernel=kernel, skin=0.3 * dx, period=nl * dx),
         viscosity=True, transport_velocity=transport_velocity, body_force=True,
         wall_model="adami", gamma=1.0, fluid_lo=(0.0, 0.0), fluid_hi=(nl * dx, width),
         density=density, pressure_form=pressure_form,

@@ -65,8 +65,8 @@ _STATUS_TEXT = {
     Status.TIME_REVERSED: "time step dt <= 0 (time would stand still or run backwards)",
     Status.NONFINITE: "non-finite value (NaN/inf) in positions, velocities or density",
     Status.DENSITY_RANGE: "density ratio rho/rho0 outside the allowed range",
-    Status.COINCIDENT: "two particles (nearly) coincident: closer than "
-                       "Scene.coincident_fraction x their spacing",
+    Status.COINCIDENT: "two particles stuck together: closer than "
+                       "Scene.coincident_fraction x their spacing, and not parting",
     Status.ESCAPED: "fluid particle left the domain (through a wall)",
     Status.SMOOTHING_LENGTH: "smoothing length grew past Scene.h_max (grid cut-off too short)",
     Status.CELL_OVERFLOW: "cell list overflow (more particles in a cell than capacity)",
@@ -77,10 +77,11 @@ _STATUS_TEXT = {
 CAUSE_ORDER = tuple(_STATUS_TEXT)
 
 # the default Scene.coincident_fraction: a pair closer than this fraction of the particle
-# spacing (m / rho)^(1/dim) sets Status.COINCIDENT. Kernel gradients vanish at r = 0 (every
-# kernel here is smooth there), so such a pair feels almost no force apart: two particles
-# acting as one. 1e-3 and not more: pairs of the thesis scheme (no transport velocity) pass
-# each other at 0.0145 dx and part again (Re = 1, nx = 20, near step 676)
+# spacing (m / rho)^(1/dim), whose relative velocity would not part it by as much in a step,
+# sets Status.COINCIDENT (rates.coincidence). Kernel gradients vanish at r = 0 (every kernel
+# here is smooth there), so such a pair feels almost no force apart: two particles acting as
+# one. 1e-3 and not 1e-2: in the corners of the thesis cavity (Re = 1, nx = 20, near step
+# 676), where the flow stands still, two pairs came within 0.0145 dx and parted again slowly
 COINCIDENT_FRACTION = 1e-3
 
 
@@ -195,8 +196,8 @@ class Scene:
       fluid_lo, fluid_hi: region fluid must stay in on walled axes (default: box),
         i.e. the wall surfaces; the initial fluid must lie inside it.
       coincident_fraction: a pair of particles closer than this fraction of their spacing
-        (m / rho)^(1/dim) sets ``Status.COINCIDENT`` (default ``COINCIDENT_FRACTION``);
-        0 switches the check off (not traced).
+        (m / rho)^(1/dim), and not parting by as much in a step, sets ``Status.COINCIDENT``
+        (default ``COINCIDENT_FRACTION``); 0 switches the check off (not traced).
       escape_margin: how far [m] past ``fluid_lo`` / ``fluid_hi`` a fluid particle
         must be to count as gone through a wall (``Status.ESCAPED``). The cavity
         uses half a spacing: past the first row of wall particles. A particle that

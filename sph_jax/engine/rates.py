@@ -310,19 +310,26 @@ def energy(scene: Scene, params: Params, f: _Fluid, eps, cons, visc, v_j):
     return dedt
 
 
-def coincidence(scene: Scene, f: _Fluid, m_f):
-    """``Status.COINCIDENT`` (int32 scalar) when a fluid particle has a neighbour (fluid or
-    wall) closer than ``Scene.coincident_fraction`` x its spacing (m_i / rho_i)^(1/dim).
+def coincidence(scene: Scene, f: _Fluid, m_f, v_j, dt):
+    """``Status.COINCIDENT`` (int32 scalar) when a fluid particle and a neighbour (fluid or
+    wall) are stuck together: closer than ``Scene.coincident_fraction`` x the spacing
+    (m_i / rho_i)^(1/dim), and with a relative velocity that moves them apart by less than
+    that in a step.
 
     Kernel gradients vanish at r = 0 (``terms.pair_geometry`` gives coincident pairs none),
     so such a pair feels no force apart: it moves as one particle for ever, a silently
-    wrong discretisation rather than a blow-up.
+    wrong discretisation rather than a blow-up. Pairs that only pass close by (they do, in
+    a disordered or a buckling lattice: 1e-3 dx in Taylor-Green from the perfect lattice at
+    nx = 10, 0.015 dx in the thesis cavity at Re = 1) have a relative velocity that parts
+    them again, and are not flagged.
     """
     if not scene.coincident_fraction:
         return jnp.zeros((), jnp.int32)
+    limit2 = scene.coincident_fraction**2 * (m_f / f.rho) ** (2.0 / scene.dim)
     r2 = jnp.sum(f.pairs.xij * f.pairs.xij, axis=-1)
-    spacing2 = (m_f / f.rho) ** (2.0 / scene.dim)
-    close = f.pairs.mask & (r2 < scene.coincident_fraction**2 * spacing2[:, None])
+    dv = f.v[:, None, :] - v_j
+    stuck = jnp.sum(dv * dv, axis=-1) * dt**2 < limit2[:, None]
+    close = f.pairs.mask & (r2 < limit2[:, None]) & stuck
     return jnp.where(jnp.any(close), int(Status.COINCIDENT), 0).astype(jnp.int32)
 
 
@@ -367,6 +374,6 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         dvdt=jnp.concatenate([dvdt, zw]), dvtdt=jnp.concatenate([dvtdt, zw]),
         drhodt=jnp.concatenate([f.drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
         h=state.h, v_xsph=v_xsph,
-        t=state.t, step=state.step, status=state.status | coincidence(scene, f, state.m[:nf]),
-        fail_step=state.fail_step,
+        t=state.t, step=state.step, fail_step=state.fail_step,
+        status=state.status | coincidence(scene, f, state.m[:nf], v_j, params.dt),
     )
