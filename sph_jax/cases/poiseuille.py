@@ -19,7 +19,7 @@ from ..engine import neighbours as nbl
 from ..engine.core import Kind, Params, Scene, State
 from ..engine.step import stable_dt
 from ..physics.kernels import get_kernel
-from ._lattice import grid_points, h_max_for, positive, positive_int, wall_layers, with_dt
+from ._lattice import grid_points, h_max_for, override, positive, positive_int, wall_layers, with_dt
 
 __all__ = ["setup", "analytic_velocity"]
 
@@ -77,21 +77,19 @@ def setup(nu: float = 1.0, u_max: float = 1.0, nx: int = 20, *, kernel: str = "q
     kind = np.concatenate([np.full(len(fluid), Kind.FLUID), np.full(2 * len(bottom), Kind.WALL)])
     force = 8 * nu * u_max / width**2
     c0 = c0_factor * u_max
+    skin = 0.3 * dx
     scene = Scene(
         dim=2, n_fluid=len(fluid), n_wall=2 * len(bottom), n_moving=0,
         box_lo=(0.0, -layers * dx), box_hi=(nl * dx, width + layers * dx),
-        periodic=(True, False), kernel=kernel, skin=0.3 * dx,
-        h_max=h_max_for(h, kernel=kernel, skin=0.3 * dx, period=nl * dx),
+        periodic=(True, False), kernel=kernel, skin=skin,
+        h_max=h_max_for(h, kernel=kernel, skin=skin, period=nl * dx),
         viscosity=True, transport_velocity=transport_velocity, body_force=True,
         wall_model="adami", gamma=1.0, fluid_lo=(0.0, 0.0), fluid_hi=(nl * dx, width),
         density=density, pressure_form=pressure_form,
     )
     if walls == "virtual":
         scene = scene.replace(wall_model="virtual", wall_repulsion=True)
-    unknown = sorted(set(scene_options) - set(Scene.__dataclass_fields__))
-    if unknown:
-        raise ValueError(f"unknown Scene option(s) {unknown}")
-    scene = nbl.allocate(scene.replace(**scene_options), x)
+    scene = nbl.allocate(override(scene, scene_options, "poiseuille"), x)
     params = Params(h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=0.0, dt=1.0,
                     body_force=np.array([force, 0.0]),
                     p_background=pb_factor * rho0 * c0**2 if transport_velocity else 0.0,

@@ -82,9 +82,10 @@ def setup(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic", h_factor:
                    1.0)
     n = len(x)
     c0 = c0_factor * u0
+    skin = 0.3 * dx
     scene = Scene(dim=2, n_fluid=n, box_lo=(0.0, 0.0), box_hi=(1.0, 1.0), periodic=(True, True),
-                  kernel=kernel, h_max=h_max_for(h, kernel=kernel, skin=0.3 * dx, period=1.0),
-                  skin=0.3 * dx, viscosity=True,
+                  kernel=kernel, h_max=h_max_for(h, kernel=kernel, skin=skin, period=1.0),
+                  skin=skin, viscosity=True,
                   transport_velocity=transport_velocity, body_force=False, wall_model="none",
                   density=density)
     scene = nbl.allocate(override(scene, scene_options, "taylor_green"), x)

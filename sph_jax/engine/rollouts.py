@@ -23,10 +23,9 @@ import jax.numpy as jnp
 
 from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
-from .core import Params, Scene, State, Status
-from .ranges import traced_violations
+from .core import Params, Scene, State
 from .rates import evaluate_rates
-from .step import make_step
+from .step import make_step, param_bits
 from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps", "CHECKPOINTS"]
@@ -51,10 +50,7 @@ def initialise(scene: Scene, state: State, params: Params):
     out = evaluate_rates(scene, state, nl, params, state.rho[:nf], kick=0.0)
     # what is wrong from the start (coincident particles, invalid parameters) fails at the
     # state's own step: the first step then keeps it frozen
-    invalid, backwards = traced_violations(params, scene.used_params)
-    bits = ((out.status & ~state.status)
-            | jnp.where(invalid, int(Status.INVALID_PARAMS), 0)
-            | jnp.where(backwards, int(Status.TIME_REVERSED), 0)).astype(jnp.int32)
+    bits = (out.status & ~state.status) | param_bits(scene, params)
     fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step, state.fail_step)
     return eqx.tree_at(lambda s: (s.status, s.fail_step), out,
                        (state.status | bits, fail_step)), nl

@@ -46,7 +46,7 @@ from .ranges import traced_violations
 from .rates import evaluate_rates, wall_velocity
 
 __all__ = ["make_step", "drift", "complete", "evaluate_rates", "stable_dt", "wall_velocity",
-           "check_status"]
+           "check_status", "param_bits"]
 
 
 def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
@@ -85,6 +85,14 @@ def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
     return cfl * min(limits)
 
 
+def param_bits(scene: Scene, params: Params):
+    """``Status.INVALID_PARAMS`` / ``TIME_REVERSED`` (int32) of the parameters the scene uses
+    (``ranges.traced_violations``)."""
+    invalid, backwards = traced_violations(params, scene.used_params)
+    return (jnp.where(invalid, int(Status.INVALID_PARAMS), 0)
+            | jnp.where(backwards, int(Status.TIME_REVERSED), 0)).astype(jnp.int32)
+
+
 def check_status(scene: Scene, state: State, params: Params, nl_status):
     """Status bits of a fresh state: non-finite values, invalid parameters, dt <= 0, density
     range, escape, h past the grid, overflow (``Status.COINCIDENT`` comes from the rates,
@@ -105,11 +113,8 @@ def check_status(scene: Scene, state: State, params: Params, nl_status):
     h_top = jnp.max(state.h[:nf]) if scene.smoothing_length != "constant" else params.h
     too_long = h_top > scene.h_max * (1.0 + 1e-6)
     nl_status = nl_status | jnp.where(too_long & finite, int(Status.SMOOTHING_LENGTH), 0)
-    invalid, backwards = traced_violations(params, scene.used_params)
-    bits = (nl_status
+    bits = (nl_status | param_bits(scene, params)
             | jnp.where(finite, 0, int(Status.NONFINITE))
-            | jnp.where(invalid, int(Status.INVALID_PARAMS), 0)
-            | jnp.where(backwards, int(Status.TIME_REVERSED), 0)
             | jnp.where(dens_bad & finite, int(Status.DENSITY_RANGE), 0)
             | jnp.where(escaped & finite, int(Status.ESCAPED), 0))
     return bits.astype(jnp.int32)
