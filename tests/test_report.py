@@ -42,6 +42,8 @@ def test_run_settings_follow_the_documented_rules():
     s0 = rp.run_settings(0.0, "modern")
     assert s0["run_re"] == rp.STOKES_RE and s0["t_unit"] == rp.STOKES_RE
     assert (s0["t_end"], s0["t_min"], s0["nx"]) == (0.6, 0.4, 50)
+    # the thesis scheme's lattice creeps at ~5e-4 nu / L: its Stokes case runs at Re = 0.1
+    assert rp.run_settings(0.0, "thesis")["run_re"] == rp.THESIS_STOKES_RE == 0.1
     s100 = rp.run_settings(100.0, "thesis")
     # the cavity job's rules: t_end = t_min + 8 W, W = sqrt(Re) L/U
     assert (s100["t_unit"], s100["t_end"], s100["t_min"], s100["nx"]) == (1.0, 90.0, 10.0, 40)

@@ -105,6 +105,38 @@ def test_every_option_decays_the_taylor_green_vortex_at_the_viscous_rate(tg_star
         assert dp < 1e-6, dp  # pairwise-antisymmetric forces conserve momentum
 
 
+def test_xsph_velocity_filter_is_the_viscosity_eps_m2_over_2dt(tg_start):
+    """Liu & Liu 2003's code adds the XSPH term to the velocity once a step
+    (``xsph_form="velocity"``): v_i += eps sum_j V_j W_ij (v_j - v_i) ~ eps (M2 / 2) lap v,
+    with M2 = int x^2 W dA the kernel's second moment, i.e. a viscosity eps M2 / (2 dt)
+    (h^2 / 4 eps / dt for the Gaussian). Without physical viscosity the vortex must decay at
+    8 pi^2 times that (within 10 %: finite k h), keep its momentum, and the "advection"
+    form must leave it undamped."""
+    from sph_jax.physics.kernels import get_kernel
+
+    eps = 0.05
+    rates = {}
+    for form in ("velocity", "advection"):
+        scene, _, params = taylor_green.setup(re=TG_RE, nx=TG_NX, relax_steps=0,
+                                              viscosity="none", xsph=True, xsph_form=form)
+        params = eqx.tree_at(lambda p: p.xsph_eps, params, jnp.asarray(eps, params.dt.dtype))
+        n = int(round(TG_T / float(params.dt)))
+        end = _run(scene, tg_start, params, n)
+        a0, a1 = (taylor_green.decay_diagnostics(scene, s, params, n_grid=8)["mode_amplitude"]
+                  for s in (tg_start, end))
+        rates[form] = -np.log(float(a1) / float(a0)) / float(end.t)
+        dp = float(jnp.max(jnp.abs(jnp.sum(end.m[:, None] * end.v, 0)
+                                   - jnp.sum(tg_start.m[:, None] * tg_start.v, 0))))
+        assert dp < 1e-6 * float(jnp.sum(tg_start.m * jnp.linalg.norm(tg_start.v, axis=1)))
+    h = float(params.h)
+    r = np.linspace(0.0, get_kernel(scene.kernel).support * h, 4001)
+    w = np.asarray(get_kernel(scene.kernel).w(jnp.asarray(r), h, 2))
+    m2 = np.trapezoid(np.pi * r**3 * w, r)  # int x^2 W dA = (1/2) int r^2 W 2 pi r dr
+    expected = 8 * np.pi**2 * eps * m2 / (2 * float(params.dt))
+    assert abs(rates["velocity"] / expected - 1.0) < 0.10, (rates, expected)
+    assert abs(rates["advection"]) < 0.05 * expected, rates
+
+
 def test_without_viscosity_the_vortex_keeps_its_energy(tg_start):
     ratio, dk, _, dp = _tg_run(tg_start, viscosity="none")
     assert abs(ratio) < 0.02 and dp < 1e-6, (ratio, dp)  # 0.5 % of the viscous rate
@@ -394,6 +426,41 @@ def test_thesis_sound_speed_rule():
     assert cavity.thesis_sound_speed_factor(100.0, 40) == pytest.approx(10 ** 0.5)
     _, _, p = cavity.setup(re=100.0, scheme="thesis")
     assert float(p.c0) == pytest.approx(10 ** 0.5 * 0.1)
+    # below Re = 1: c0 = 10 nu / L, Liu & Liu's c = 0.01 m/s whatever the lid speed, with
+    # the XSPH velocity filter of their code; from Re = 1 no filter
+    for re in (0.001, 0.01, 0.1, 1.0):
+        scene, _, p = cavity.setup(re=re, scheme="thesis")
+        assert float(p.c0) == pytest.approx(0.01) and float(p.dt) == pytest.approx(5e-5)
+        assert scene.xsph == (re < 1) and scene.xsph_form == "velocity"
+        assert float(p.xsph_eps) == pytest.approx(0.3)
+
+
+def _thesis_stokes(re, nx, **options):
+    from sph_jax.jobs import cavity as job
+
+    return job.run(None, re=re, nx=nx, scheme="thesis", progress=False, options=options)
+
+
+def test_thesis_scheme_in_stokes_flow_puts_the_vortex_in_the_middle():
+    """Re = 0 runs at Re = 0.1 for the thesis scheme (``jobs.cavity.stokes_re``); Stokes
+    flow: centre (0.5, 0.765), psi_min -0.100. nx = 24, the job's own run (0.6 L^2/nu,
+    12000 steps): (0.496, 0.746), psi_min -0.076 (the ~1.3 dx gap under the lid lowers the
+    centre by ~1 dx / 2 and slips). The old rule, c0 = 10 U without the XSPH filter, gave
+    (0.973, 0.062): a compressible, lid-dragged fluid with no vortex."""
+    s = _thesis_stokes(0.0, 24)
+    assert s["run_re"] == 0.1 and not s["failed"], s["message"]
+    xc, yc = s["vortex_centre"]
+    assert abs(xc - 0.5) < 0.02 and abs(yc - 0.765) < 0.035 and -0.11 < s["psi_min"] < -0.06, s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("re", [0.0, 0.01, 0.1])
+def test_thesis_scheme_at_the_thesis_stokes_cases_nx40(re):
+    """Issue 17's acceptance: nx = 40 within (0.05, 0.02) of Stokes's (0.5, 0.765).
+    Measured: Re = 0 (run at 0.1) and 0.1: (0.496, 0.762); Re = 0.01: (0.462, 0.767)."""
+    s = _thesis_stokes(re, 40)
+    xc, yc = s["vortex_centre"]
+    assert not s["failed"] and abs(xc - 0.5) < 0.05 and abs(yc - 0.765) < 0.02, s
 
 
 def _top_row_speed(scene, out, params):

@@ -16,8 +16,63 @@ drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
 normalised summation density, p/rho^2 momentum form with the strain-rate
 viscous stress, artificial equation of state p = c0^2 rho (c0 from
 ``thesis_sound_speed_factor``), Lennard-Jones wall repulsion, leap-frog with
-dt = 5e-5 s (or the stable dt where that is smaller). Any ``Scene`` field
-can be overridden with ``scene_options`` to mix the two methods.
+dt = 5e-5 s (or the stable dt where that is smaller), and below Re = 1 the XSPH
+velocity filter of Liu & Liu's code. Any ``Scene`` field can be overridden with
+``scene_options`` to mix the two methods.
+
+Why the thesis scheme failed in Stokes flow, and what it needs there
+(Re = 0.01, nx = 40, float64, leap-frog at dt = 5e-5 s unless stated; vortex
+centre and psi_min averaged over the job's last 0.2 L^2/nu; Stokes flow:
+(0.5, 0.765), psi_min -0.100):
+
+=========================================  ======  ================  ========
+c0 / U, repulsion D, XSPH                  t_end    centre            psi_min
+=========================================  ======  ================  ========
+10 (c0 = 10 U, old rule), D = c0^2         0.6      (0.973, 0.662)    -0.008
+100 (Morris 1997's c0^2 = nu U / (L 0.01)) 0.6      (0.983, 0.040)    -0.527
+1000 (Liu & Liu's c = 0.01 m/s), D = c0^2  2.0      (0.373, 0.803)    -0.049
+1000, D = 0.01 m^2/s^2 (Liu), dt 2.25e-5   0.6      (0.413, 0.775)    -0.066
+100, XSPH velocity filter eps = 0.3        1.0      (0.976, 0.047)    -0.229
+1000, XSPH velocity filter eps = 0.3       0.6      (0.462, 0.767)    -0.075
+=========================================  ======  ================  ========
+
+Two of our choices differed from the Fortran code the thesis ran (Liu & Liu
+2003's, which the thesis used with only the lid speed changed per Re):
+
+1. The sound speed. With normalised summation density the density stays rho0
+   (rho_i = sum m_j W_ij / sum (m_j / rho_j) W_ij maps a uniform rho0 onto
+   itself), so p = c0^2 rho is a uniform background pressure and its only force
+   is -2 c0^2 / rho0 sum_j V_j grad W_ij: a number-density pressure, which is
+   also what holds the fluid ~1.3 dx off the single wall layer (the gap). That
+   arrangement relaxes by viscous drift at ~ kappa c0^2 dx / nu (kappa ~ 0.1, the
+   kernel deficit), i.e. in ~ nu / (kappa c0^2): with c0 = 10 U at Re = 0.01 that
+   is 1e3 L^2/nu, and the fluid, far too compressible (nu U / (L c0^2) = 1), piles
+   up against the right wall (first row); with Morris's c0 = 100 U it is still
+   10 L^2/nu, and the run is a breathing transient of ~1.4 U (second and fifth
+   rows). Liu & Liu's c = 0.01 m/s is c0 = 10 nu / L (nu / L = 1e-3 m/s): the
+   arrangement relaxes in ~0.1 L^2/nu (measured: the gap is 1.32 dx by 0.05
+   L^2/nu and stays) and the flow is incompressible to nu U / (L c0^2) = 1e-4.
+   Rule: c0 = 10 max(U, nu / L), Mach 0.1 on the larger of the advective and
+   the viscous velocity scales; it is Liu & Liu's c at every Re <= 1 of the
+   thesis's set-up (the thesis only changes U).
+2. Liu & Liu's code adds the XSPH term to the velocity, not only to the
+   advection (``time_integration``: ``vx = v_min + dt dvx + av``,
+   ``average_velocity = .true.``, eps = 0.3): a filter of particle-scale
+   velocity noise, which the strain-rate viscosity (two first derivatives) does
+   not damp. With c0 = 1000 U the lattice's own motions, of order c0 times its
+   disorder, are 1e3 times the flow's: without the filter the kinetic energy
+   bursts to 30-70 x the Stokes flow's at t = 1.0 and 1.7 L^2/nu (third row);
+   with it the transient is gone by 0.2 L^2/nu (last row). The filter is an
+   extra viscosity of about eps h^2 / (4 dt) = 0.94 nu at dt = 5e-5 s; Stokes flow
+   does not depend on the viscosity, so it costs nothing there, while at Re >= 1
+   (c0 = 10 U, noise at the level the method holds without it) it would lower
+   the effective Re: the preset switches it on below Re = 1 only.
+
+Left as the thesis has it: the virtual particles' mass rho0 dx^2 at dx/2
+spacing and the one layer (they make the gap), the repulsion's cut-off dx/2
+(inactive once the gap has formed), p = c0^2 rho. The vortex is 25 % weak
+(psi_min -0.075) through the gap's slip under the lid; its centre is where
+Stokes flow puts it.
 """
 
 from __future__ import annotations
@@ -58,19 +113,32 @@ def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: flo
 
 def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,
                               artefact_limit: float = 25.0) -> float:
-    """c0 / U of the thesis scheme: min(1 / mach_limit, sqrt(artefact_limit nx / Re)).
+    """c0 / U of the thesis scheme: max(1, 1 / Re) / mach_limit, capped above Re = 1 at
+    sqrt(artefact_limit nx / Re).
 
-    With one layer of virtual particles and p = c0^2 rho, the truncated kernel
-    sums push fluid off the walls with ~0.8 c0^2 / dx (the background pressure),
-    against a viscous coupling to the lid of ~nu U / dx^2: their ratio is
-    (c0/U)^2 Re / nx. Mach 0.1 (c0 = 10 U, Liu & Liu's 0.01 m/s at Re = 1) keeps
-    it at 2.5 for Re = 1, nx = 40; at Re = 100 it would be 250, the lid barely
-    drives the fluid and the vortex centre went to (0.41, 0.87) (float32) or
-    (0.31, 0.85) (float64). Holding the ratio at 25 gives c0 = 3.2 U there
-    (Mach 0.32); the scan at Re = 100, nx = 40 gave (x_c, y_c) = (0.58, 0.74),
-    (0.54, 0.74), (0.50, 0.74), (0.41, 0.87) for c0/U = 2, 3, 4, 10, and the
-    thesis's Table 9 is (0.544, 0.745). The limit of 25 is calibrated on that scan.
+    * Below Re = 1, c0 = 10 nu / L (Mach 0.1 on the viscous velocity scale nu / L): the
+      number-density pressure must relax the particle arrangement in a fraction of the
+      diffusion time, ~ nu / (kappa c0^2) << L^2 / nu (module docstring, with the
+      measurements). In the thesis's SI set-up this is Liu & Liu's c = 0.01 m/s at every
+      Re <= 1; at Re = 1 both branches give Liu & Liu's 10 U.
+    * Above Re = 1, Mach 0.1 (c0 = 10 U), until the wall artefact outweighs the viscous
+      coupling to the lid: one layer of virtual particles under p = c0^2 rho pushes the
+      fluid off the walls with ~0.8 c0^2 / dx, against ~nu U / dx^2 from the lid, a ratio
+      (c0/U)^2 Re / nx (2.5 in Liu & Liu's case, Re = 1, nx = 40). At Re = 100 with
+      c0 = 10 U (ratio 250) the lid barely drives the fluid, the vortex centre went to
+      (0.41, 0.87) (float32) or (0.31, 0.85) (float64); holding the ratio at 25 gives
+      c0 = 3.2 U there (Mach 0.32); the scan at Re = 100, nx = 40 gave (x_c, y_c) = (0.58,
+      0.74), (0.54, 0.74), (0.50, 0.74), (0.41, 0.87) for c0/U = 2, 3, 4, 10, and the
+      thesis's Table 9 is (0.544, 0.745). NOTE: the limit of 25 is calibrated on that
+      scan, the one constant of the preset that is not derived. In Stokes flow the cap
+      does not apply: inertia cannot press fluid into the gap, whose width (1.32 dx) does
+      not depend on c0 once relaxed, and the lid's coupling across it does not depend on
+      Re.
+    Nondimensional: U = 1 and nu / (U L) = 1 / Re.
     """
+    re = positive("re", re)
+    if re < 1.0:
+        return float(1.0 / (mach_limit * re))
     return float(min(1.0 / mach_limit, (artefact_limit * nx / re) ** 0.5))
 
 
@@ -175,7 +243,8 @@ def virtual_wall_points(nx: int, length: float):
 def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
                  h_factor: float = 1.0, c0_factor: float | None = None, cfl: float = 0.9,
                  dt_max: float = 5e-5, length: float = 1e-3, rho0: float = 1000.0,
-                 nu: float = 1e-6, xsph: bool = False, xsph_eps: float = 0.3,
+                 nu: float = 1e-6, xsph: bool | None = None, xsph_eps: float = 0.3,
+                 xsph_form: str = "velocity",
                  repulsion_factor: float = 1.0, skin_factor: float = 0.3, **scene_options):
     """The seed thesis's cavity (chapter 5.3; Liu & Liu 2003 sec. 4.5), SI units.
 
@@ -185,14 +254,17 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
       kernel, h_factor: thesis: Gaussian, h = dx.
       c0_factor: c0 / U of the artificial equation of state p = c0^2 rho. The
         thesis does not state it; ``None`` applies ``thesis_sound_speed_factor``
-        (10 up to Re = 16 at nx = 40, Liu & Liu's c = 0.01 m/s at Re = 1; 3.2 at
-        Re = 100). The modern rule (``sound_speed_factor``) is wrong for this
-        method: at Re = 1 it gives c0 = 80 U, and the wall push ~0.8 c0^2 / dx
-        opened a gap under the lid (vortex centre (0.26, 0.86)).
+        (10 / Re below Re = 1: Liu & Liu's c = 0.01 m/s = 10 nu / L; 10 up to
+        Re = 16 at nx = 40; 3.2 at Re = 100). The modern rule (``sound_speed_factor``)
+        does not fit this method: at Re = 1 it gives c0 = 80 U, and without the XSPH
+        filter the vortex centre went to (0.26, 0.86).
       dt_max: the thesis's time step 5e-5 s, used where it is stable; at higher
         Re the CFL rule (``stable_dt`` at ``cfl``) is smaller and is used.
-      xsph, xsph_eps: XSPH on/off (Liu & Liu's code has it on with 0.3; the
-        thesis does not mention it, so it is off by default).
+      xsph, xsph_eps, xsph_form: XSPH (Liu & Liu's code: on, eps = 0.3, added to the
+        velocity, ``Scene.xsph_form = "velocity"``; the thesis does not mention it).
+        ``None`` (default): on below Re = 1, where it damps the particle-scale noise of
+        c0 = 10 nu / L and its extra viscosity (~0.94 nu at dt = 5e-5 s) leaves Stokes
+        flow unchanged; off from Re = 1 (module docstring).
       repulsion_factor: Lennard-Jones strength D = factor * c0^2 with the cut-off
         r0 = dx / 2 (the virtual spacing, Liu & Liu's rr0). D ~ c0^2 keeps the
         repulsion's stiffness inside the acoustic time-step limit; Liu & Liu's
@@ -213,6 +285,8 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
         c0_factor = thesis_sound_speed_factor(re, nx)
     positive("c0_factor", c0_factor)
     c0 = c0_factor * lid_velocity
+    if xsph is None:
+        xsph = re < 1.0
     fluid = grid_points((nx, nx), dx, (0.0, 0.0))
     fixed, lid = virtual_wall_points(nx, length)
     x = np.concatenate([fluid, fixed, lid])
@@ -226,7 +300,7 @@ def setup_thesis(re: float = 1.0, nx: int = 40, *, kernel: str = "gaussian",
         kernel=kernel, h_max=h_max_for(h), skin=skin_factor * dx, density="normalised",
         pressure_form="monaghan", viscosity="strain_rate", eos="artificial",
         integrator="leapfrog", transport_velocity=False, wall_model="virtual",
-        wall_repulsion=True, xsph=xsph, lid_direction=(1.0, 0.0),
+        wall_repulsion=True, xsph=bool(xsph), xsph_form=xsph_form, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),  # virtual particles on the surface
     )
     scene = nbl.allocate(override(scene, scene_options, "cavity"), x)

@@ -123,6 +123,7 @@ WALL_MODELS = ("adami", "virtual", "none")
 EQUATIONS_OF_STATE = ("tait", "artificial")
 INTEGRATORS = ("kdk", "leapfrog", "euler")
 SMOOTHING_LENGTHS = ("constant", "density", "rate")
+XSPH_FORMS = ("advection", "velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,8 +169,12 @@ class Scene:
         ``Params.alpha``, ``Params.beta`` (thesis 5.12).
       energy: integrate the specific internal energy (thesis 4.7 / 5.12); a
         diagnostic with these barotropic equations of state.
-      xsph: XSPH velocity smoothing of the advection velocity (Monaghan 1989
-        eq. 2.4) with ``Params.xsph_eps``.
+      xsph: XSPH velocity smoothing (Monaghan 1989 eq. 2.4) with ``Params.xsph_eps``.
+      xsph_form: "advection" (Monaghan 1989: only the particles' advection velocity
+        is smoothed, momentum stays with v) or "velocity" (Liu & Liu 2003's code,
+        ``time_integration``: ``vx = v_min + dt dvx + av``, the XSPH term is added to
+        the velocity itself once a step: a velocity filter, about an extra viscosity
+        eps h^2 / (4 dt) with the Gaussian kernel).
       eos: "tait" (B = c0^2 rho0 / gamma; Monaghan 1994 eq. 3.3) or "artificial"
         (p = c0^2 rho; Morris 1997, Liu & Liu 2003's "form 2").
       integrator: "kdk" (kick-drift-kick), "leapfrog" (thesis 5.9-5.15) or
@@ -225,6 +230,7 @@ class Scene:
     artificial_viscosity: bool = False
     energy: bool = False
     xsph: bool = False
+    xsph_form: str = "advection"
     eos: str = "tait"
     integrator: str = "kdk"
     smoothing_length: str = "constant"
@@ -284,6 +290,7 @@ class Scene:
         _choice("eos", self.eos, EQUATIONS_OF_STATE)
         _choice("integrator", self.integrator, INTEGRATORS)
         _choice("smoothing_length", self.smoothing_length, SMOOTHING_LENGTHS)
+        _choice("xsph_form", self.xsph_form, XSPH_FORMS)
         if self.eos == "artificial" and self.gamma != 1.0:
             raise ValueError(f"gamma applies to eos='tait' only, got gamma={self.gamma!r} "
                              "with eos='artificial'")

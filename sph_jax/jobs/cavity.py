@@ -8,6 +8,13 @@ Rules (``CavityJob.plan``; the case itself is ``cases.cavity.setup``):
 
 * Re = 0 (Stokes flow) runs at Re = 1e-3 (``STOKES_RE``): inertia is 1e-3 of the viscous
   force, far below the discretisation error; Stokes symmetry puts the vortex centre at 0.5.
+  The thesis scheme runs it at Re = 0.1 (``THESIS_STOKES_RE``, ``stokes_re``): its sound
+  speed is set by the viscosity (c0 = 10 nu / L below Re = 1, ``cases.cavity``), and its
+  lattice creeps at ~5e-4 nu / L whatever the lid speed (nx = 40: kinetic energy
+  1.1e-4 (nu/L)^2 per unit mass after 0.3 L^2/nu with the lid at rest), 0.5 % of U at
+  Re = 0.1 but 50 % at Re = 1e-3, where the vortex centre went to (0.37, 0.79). At Re = 0.1
+  inertia moves the centre by ~0.0017 Re = 2e-4 (converged finite differences), below
+  the scheme's error.
 * Time unit T = min(L/U, L^2/nu) = (L/U) min(1, Re): the advective time, or below Re = 1 the
   diffusion time. The slowest Stokes mode of the square decays as exp(-52.3 nu t / L^2) (the
   clamped-plate buckling eigenvalue 5.30 pi^2), so Stokes flow is steady to 1e-4 after
@@ -69,11 +76,13 @@ from ..driver.steady import SteadyTest
 from .base import Job, Plan, build_in, execute, register, write_state_and_energy
 from .sweep import run_jobs
 
-__all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "run_times", "steady_window",
+__all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "THESIS_STOKES_RE", "stokes_re",
+           "run_times", "steady_window",
            "tolerances", "ENERGY_RTOL", "PROFILE_ATOL", "FLOAT32_DENSITY_FLOOR", "regime_options",
            "time_unit", "run", "sweep", "sweep_table"]
 
 STOKES_RE = 1e-3
+THESIS_STOKES_RE = 0.1
 DTYPES = ("float32", "float64")
 
 
@@ -81,6 +90,11 @@ FLOAT32_DENSITY_FLOOR = 1e-3
 ENERGY_RTOL = 0.0025
 PROFILE_ATOL = 0.005
 PROFILE_POINTS = 101
+
+
+def stokes_re(scheme: str) -> float:
+    """The Reynolds number a Re = 0 (Stokes flow) case of ``scheme`` runs at."""
+    return THESIS_STOKES_RE if scheme == "thesis" else STOKES_RE
 
 
 def steady_window(re: float) -> float:
@@ -126,7 +140,7 @@ def time_unit(re: float, length: float = 1.0, lid_velocity: float = 1.0) -> floa
 class CavitySettings:
     """What defines a cavity run (all plain values: ``run.json`` stores them).
 
-    re: Reynolds number (0: Stokes flow, run at ``STOKES_RE``); nx: particles per side
+    re: Reynolds number (0: Stokes flow, run at ``stokes_re(scheme)``); nx: particles per side
     (None: 50 modern, 40 thesis); scheme: "modern" or "thesis"; dtype: "float32" or
     "float64" (None: float32 modern, float64 thesis, whose SI units need it); t_end, t_min: run
     length and earliest steady stop in units of T (None: ``run_times``); window: the steady
@@ -166,7 +180,7 @@ class CavitySettings:
 
     @property
     def run_re(self) -> float:
-        return max(float(self.re), STOKES_RE)
+        return max(float(self.re), STOKES_RE) if self.re > 0 else stokes_re(self.scheme)
 
     @property
     def precision(self) -> str:

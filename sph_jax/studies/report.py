@@ -14,10 +14,11 @@ to steady state with ``scheme="thesis"`` (its Liu & Liu 2003 method, 40 x 40) an
    wall time), with ``report.json`` holding every number.
 
 Every case is run by the cavity job (``sph_jax.jobs.cavity``: Re = 0 as Stokes flow at
-Re = 1e-3, the time unit T = min(L/U, L^2/nu), end time, earliest stop, steady-state test,
-averaging window and the modern scheme's per-regime options are its rules), in float64, so
-that ``sph-jax cavity --re X --scheme S --x64`` gives the report's numbers. ``--quick`` only
-shortens the runs. Notes on the rules that matter for the thesis's cases:
+Re = 1e-3, 0.1 for the thesis scheme (``jobs.cavity.stokes_re``), the time unit
+T = min(L/U, L^2/nu), end time, earliest stop, steady-state test, averaging window and the
+modern scheme's per-regime options are its rules), in float64, so that ``sph-jax cavity
+--re X --scheme S --x64`` gives the report's numbers. ``--quick`` only shortens the runs.
+Notes on the rules that matter for the thesis's cases:
 
 * Sound speed: ``cavity.sound_speed_factor`` (modern: c0 = max(10 U, sqrt(nu U / (h delta)),
   2 nu / h)) and ``cavity.thesis_sound_speed_factor`` (thesis). At low Re, 2 nu / h is the
@@ -40,12 +41,21 @@ import numpy as np
 from ..analysis.cavity import sample_centreline
 from ..analysis.references import SEED_RES, ghia, seed_centrelines, seed_vortex_centres
 from ..jobs.base import run_job
-from ..jobs.cavity import STOKES_RE, CavityJob, regime_options, run_times, steady_window
+from ..jobs.cavity import (
+    STOKES_RE,
+    THESIS_STOKES_RE,
+    CavityJob,
+    regime_options,
+    run_times,
+    steady_window,
+    stokes_re,
+)
 from .report_write import write_report
 
-__all__ = ["REPORT_RES", "QUICK_RES", "SCHEMES", "run_settings", "run_case",
-           "percent_difference", "vortex_table", "deviation_table", "summary_rows", "report",
-           "reference_check", "load_report", "rewrite_report", "local_cubic"]
+__all__ = ["STOKES_RE", "THESIS_STOKES_RE", "REPORT_RES", "QUICK_RES", "SCHEMES",
+           "run_settings", "run_case", "percent_difference", "vortex_table", "deviation_table",
+           "summary_rows", "report", "reference_check", "load_report", "rewrite_report",
+           "local_cubic"]
 
 REPORT_RES = SEED_RES
 QUICK_RES = (0.0, 10.0, 100.0)
@@ -70,7 +80,7 @@ def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool =
         raise ValueError(f"scheme must be one of {list(SCHEMES)}, got scheme={scheme!r}")
     if not re >= 0:
         raise ValueError(f"re must be >= 0 (0 for Stokes flow), got re={re!r}")
-    run_re = max(float(re), STOKES_RE)
+    run_re = max(float(re), STOKES_RE) if re > 0 else stokes_re(scheme)
     if nx is None:
         nx = 12 if quick else (40 if scheme == "thesis" else 50)
     t_end, t_min = run_times(run_re)
