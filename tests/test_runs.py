@@ -39,7 +39,8 @@ def test_ctrl_c_keeps_frames_energies_and_a_partial_summary(tmp_path):
     out = tmp_path / "long"
     env = dict(os.environ, JAX_ENABLE_X64="0")
     p = subprocess.Popen([sys.executable, "-m", "sph_jax.cli", "cavity", "--nx", "10",
-                          "--t-end", "1000", "--out", str(out), "--no-progress"],
+                          "--t-end", "1000", "--t-min", "900", "--out", str(out),
+                          "--no-progress"],  # no steady stop: a starved test still interrupts it
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     deadline = time.time() + 300
     while time.time() < deadline and len(list((out / "frames").glob("chunk_*.npz"))) < 2:
