@@ -144,11 +144,11 @@ def drift(scene: Scene, state: State, params: Params):
     dt = params.dt
     kd, _ = _kicks(scene)
     v_new = state.v[:nf] + kd * dt * state.dvdt[:nf]
-    filtered = scene.xsph and scene.xsph_form == "velocity"
-    if filtered:  # Liu & Liu 2003's code: vx = v_min + dt dvx + av, once a step
+    if scene.xsph and scene.xsph_form == "velocity":  # Liu & Liu 2003's code: vx += av
         v_new = v_new + state.v_xsph[:nf]
     vt_new = v_new + kd * dt * state.dvtdt[:nf] if scene.transport_velocity else v_new
-    advect = vt_new + state.v_xsph[:nf] if scene.xsph and not filtered else vt_new
+    advect = vt_new + state.v_xsph[:nf] if scene.xsph and scene.xsph_form == "advection" \
+        else vt_new
     x_f = _wrap(scene, state.x[:nf] + dt * advect)
     rho_start = None
     if scene.density == "continuity":

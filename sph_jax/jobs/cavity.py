@@ -77,7 +77,7 @@ from .base import Job, Plan, build_in, execute, register, write_state_and_energy
 from .sweep import run_jobs
 
 __all__ = ["CavityJob", "CavitySettings", "STOKES_RE", "THESIS_STOKES_RE", "stokes_re",
-           "run_times", "steady_window",
+           "run_reynolds", "run_times", "steady_window",
            "tolerances", "ENERGY_RTOL", "PROFILE_ATOL", "FLOAT32_DENSITY_FLOOR", "regime_options",
            "time_unit", "run", "sweep", "sweep_table"]
 
@@ -95,6 +95,12 @@ PROFILE_POINTS = 101
 def stokes_re(scheme: str) -> float:
     """The Reynolds number a Re = 0 (Stokes flow) case of ``scheme`` runs at."""
     return THESIS_STOKES_RE if scheme == "thesis" else STOKES_RE
+
+
+def run_reynolds(re: float, scheme: str) -> float:
+    """The Reynolds number a case at ``re`` runs at: ``stokes_re(scheme)`` for Re = 0, at
+    least ``STOKES_RE`` otherwise."""
+    return max(float(re), STOKES_RE) if re > 0 else stokes_re(scheme)
 
 
 def steady_window(re: float) -> float:
@@ -180,7 +186,7 @@ class CavitySettings:
 
     @property
     def run_re(self) -> float:
-        return max(float(self.re), STOKES_RE) if self.re > 0 else stokes_re(self.scheme)
+        return run_reynolds(self.re, self.scheme)
 
     @property
     def precision(self) -> str:

@@ -46,9 +46,9 @@ from ..jobs.cavity import (
     THESIS_STOKES_RE,
     CavityJob,
     regime_options,
+    run_reynolds,
     run_times,
     steady_window,
-    stokes_re,
 )
 from .report_write import write_report
 
@@ -80,7 +80,7 @@ def run_settings(re: float, scheme: str, *, nx: int | None = None, quick: bool =
         raise ValueError(f"scheme must be one of {list(SCHEMES)}, got scheme={scheme!r}")
     if not re >= 0:
         raise ValueError(f"re must be >= 0 (0 for Stokes flow), got re={re!r}")
-    run_re = max(float(re), STOKES_RE) if re > 0 else stokes_re(scheme)
+    run_re = run_reynolds(re, scheme)
     if nx is None:
         nx = 12 if quick else (40 if scheme == "thesis" else 50)
     t_end, t_min = run_times(run_re)
