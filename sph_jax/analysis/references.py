@@ -1,6 +1,8 @@
 """Published cavity benchmark data shipped with the package (``sph_jax/data/``).
 
-Sources (first line of each CSV): Ghia, Ghia & Shin 1982 JCP 48:387 Tables I-II;
+Sources (first line of each CSV): our converged finite-difference solution
+(``cavity_converged.csv``, written by ``analysis.converged``: the reference every
+cavity error is quoted against first); Ghia, Ghia & Shin 1982 JCP 48:387 Tables I-II;
 Botella & Peyret 1998 Comput. Fluids 27:421; primary vortex centres; the seed
 thesis's Tables 1-21. Two misprints in Ghia's Table I are masked (NaN):
 Re = 3200, y = 0.4531 (printed -0.86636) and Re = 10000, y = 0.5 (printed +0.03111).
@@ -14,9 +16,16 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres", "seed_centrelines",
-           "reference_profiles", "GHIA_RES", "SEED_RES"]
+__all__ = ["converged", "ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres",
+           "seed_centrelines",
+           "reference_profiles", "converged_res", "CONVERGED_RES", "GHIA_RES", "SEED_RES",
+           "GHIA_STATIONS_U", "GHIA_STATIONS_V"]
 
+CONVERGED_RES = (0.0, 1.0, 10.0, 100.0, 400.0, 1000.0)  # analysis.converged.REFERENCE_RES
+GHIA_STATIONS_U = (0.0, 0.0547, 0.0625, 0.0703, 0.1016, 0.1719, 0.2813, 0.4531, 0.5, 0.6172,
+                   0.7344, 0.8516, 0.9531, 0.9609, 0.9688, 0.9766, 1.0)  # Ghia's Table I y
+GHIA_STATIONS_V = (0.0, 0.0625, 0.0703, 0.0781, 0.0938, 0.1563, 0.2266, 0.2344, 0.5, 0.8047,
+                   0.8594, 0.9063, 0.9453, 0.9531, 0.9609, 0.9688, 1.0)  # Ghia's Table II x
 GHIA_RES = (100, 1000, 3200, 5000, 7500, 10000)
 SEED_RES = (0.0, 0.01, 0.1, 1.0, 10.0, 25.0, 40.0, 50.0, 100.0)  # thesis Tables 1-9
 _MISPRINTS = {(3200, 0.4531), (10000, 0.5)}
@@ -26,6 +35,45 @@ def _rows(name):
     text = resources.files("sph_jax.data").joinpath(name).read_text()
     lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
     return list(csv.DictReader(lines))
+
+
+def converged_res(re: float) -> float | None:
+    """The tabulated converged Re that ``re`` stands for: itself, or 0 (Stokes) for re <= 0.01
+    (Stokes flow to 4 digits, e.g. the vortex centre moves by < 1e-4 up to Re = 0.1); None."""
+    re = float(re)
+    if re in CONVERGED_RES:
+        return re
+    return 0.0 if 0 <= re <= 0.01 else None
+
+
+@functools.cache
+def converged(re: float, stations: str = "ghia") -> dict:
+    """Our converged solution at ``re`` (``converged_res``; ``analysis.converged``).
+
+    ``stations="ghia"``: Ghia's positions (Tables I-II); ``"all"``: every tabulated one
+    (each 1/64 and Ghia's and Botella & Peyret's). Returns ``{"u": (y, u), "v": (x, v),
+    "u_error": ..., "v_error": ..., "vortex": (xc, yc, psi_min), "vortex_error": (...)}``,
+    errors being the Richardson estimates.
+    """
+    key = converged_res(re)
+    if key is None:
+        raise ValueError(f"re must be one of {CONVERGED_RES} (or <= 0.01 for Stokes flow) for "
+                         f"the converged reference, got re={re!r}")
+    if stations not in ("ghia", "all"):
+        raise ValueError(f"stations must be 'ghia' or 'all', got stations={stations!r}")
+    rows = [r for r in _rows("cavity_converged.csv") if float(r["re"]) == key]
+    out = {}
+    for comp, want in (("u", GHIA_STATIONS_U), ("v", GHIA_STATIONS_V)):
+        sel = [r for r in rows if r["quantity"] == comp]
+        if stations == "ghia":
+            sel = [r for r in sel if any(abs(float(r["position"]) - w) < 1e-6 for w in want)]
+        out[comp] = (np.array([float(r["position"]) for r in sel]),
+                     np.array([float(r["value"]) for r in sel]))
+        out[f"{comp}_error"] = np.array([float(r["error"]) for r in sel])
+    vort = {r["quantity"]: r for r in rows if r["quantity"] in ("xc", "yc", "psi_min")}
+    out["vortex"] = tuple(float(vort[q]["value"]) for q in ("xc", "yc", "psi_min"))
+    out["vortex_error"] = tuple(float(vort[q]["error"]) for q in ("xc", "yc", "psi_min"))
+    return out
 
 
 @functools.cache
@@ -102,8 +150,11 @@ def seed_centrelines(re: float | None = None) -> list[dict]:
 
 
 def reference_profiles(re: float) -> dict:
-    """All centreline references available at ``re``: name -> {"u": ..., "v": ...}."""
+    """All centreline references available at ``re``: name -> {"u": ..., "v": ...};
+    the converged one (at Ghia's stations) first where it exists."""
     out = {}
+    if converged_res(re) is not None:
+        out["converged"] = converged(re)
     if float(re) in GHIA_RES:
         out["ghia"] = ghia(int(re))
     if float(re) == 1000:
