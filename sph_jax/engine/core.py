@@ -124,6 +124,7 @@ EQUATIONS_OF_STATE = ("tait", "artificial")
 INTEGRATORS = ("kdk", "leapfrog", "euler")
 SMOOTHING_LENGTHS = ("constant", "density", "rate")
 XSPH_FORMS = ("advection", "velocity")
+WALL_VELOCITIES = ("adami", "linear", "mirror")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +193,16 @@ class Scene:
       wall_model: "adami" (generalized wall BC, Adami 2012), "virtual" (the
         thesis's virtual particles: they take part in every sum with their own
         summed density and prescribed velocity; Liu & Liu 2003 sec. 4.4.3) or "none".
+      wall_velocity: the wall velocity the Morris viscosity sees (wall model "adami"):
+        "adami" (one mirrored velocity per wall particle, 2 v_wall - its Shepard mean
+        of the fluid's, Adami 2012 eq. 23), "linear" (one per wall particle, from the
+        linear profile through the wall velocity that its fluid neighbours' mean velocity
+        and mean distance define, ``boundary.linear_wall_velocity``; also what the
+        profiles are sampled with) or "mirror" (per pair, the fluid particle's
+        velocity reflected through the wall surface at the pair's distances,
+        v_j = v_wall + (v_wall - v_i) d_j / d_i, Morris, Fox & Zhu 1997 sec. 3.3:
+        exact for a linear profile; the wall surfaces are the faces of the
+        ``fluid_lo``-``fluid_hi`` box on walled axes).
       wall_repulsion: Lennard-Jones-type repulsion of fluid by wall particles
         (Monaghan 1994 eq. 4.1; Liu & Liu 2003) with ``Params.repulsion_strength``
         and ``Params.repulsion_radius``.
@@ -239,6 +250,7 @@ class Scene:
     transport_velocity: bool = True
     body_force: bool = False
     wall_model: str = "adami"
+    wall_velocity: str = "adami"
     wall_repulsion: bool = False
     gamma: float = 1.0
     lid_direction: tuple = (1.0, 0.0)
@@ -286,6 +298,7 @@ class Scene:
         _choice("density", self.density, DENSITY_SCHEMES)
         _choice("pressure_form", self.pressure_form, PRESSURE_FORMS)
         _choice("wall_model", self.wall_model, WALL_MODELS)
+        _choice("wall_velocity", self.wall_velocity, WALL_VELOCITIES)
         _choice("viscosity", self.viscosity, VISCOSITY_FORMS)
         _choice("eos", self.eos, EQUATIONS_OF_STATE)
         _choice("integrator", self.integrator, INTEGRATORS)

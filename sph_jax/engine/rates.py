@@ -18,6 +18,9 @@ from ..physics.boundary import (
     extrapolate_wall_pressure,
     extrapolate_wall_tensor,
     extrapolate_wall_velocity,
+    linear_wall_velocity,
+    mirror_wall_velocity_pair,
+    wall_surface,
 )
 from ..physics.corrections import (
     correct_gradients,
@@ -52,7 +55,7 @@ from . import neighbours as nbl
 from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "coincidence", "SHEPARD_FLOOR"]
+           "wall_velocity", "wall_box", "coincidence", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -62,6 +65,37 @@ def wall_velocity(scene: Scene, kind, params: Params):
     direction = jnp.asarray(scene.lid_direction, params.lid_velocity.dtype)
     moving = (kind == Kind.MOVING_WALL)[:, None]
     return jnp.where(moving, params.lid_velocity * direction, 0.0)
+
+
+def wall_box(scene: Scene, dtype):
+    """(lo, hi, walled): the wall surfaces as the faces of the fluid box on walled axes."""
+    lo = jnp.asarray(scene.fluid_lo if scene.fluid_lo is not None else scene.box_lo, dtype)
+    hi = jnp.asarray(scene.fluid_hi if scene.fluid_hi is not None else scene.box_hi, dtype)
+    return lo, hi, tuple(not p for p in scene.periodic)
+
+
+def _linear_wall_velocity(scene, x_w, pw, fluid_mask, v_f, v_wall, floor, d_min):
+    """``Scene.wall_velocity`` "linear" (``boundary.linear_wall_velocity``) of the wall rows."""
+    normal, d_w = wall_surface(x_w, *wall_box(scene, x_w.dtype))
+    d_f = -jnp.einsum("tkd,td->tk", pw.xij, normal) - d_w[:, None]  # fluid's depth in front
+    w = jnp.where(fluid_mask, pw.w, 0.0)
+    return linear_wall_velocity(w.sum(1), jnp.einsum("tk,tkd->td", w, v_f),
+                                jnp.sum(w * d_f, axis=1), d_w, v_wall, d_min=d_min, floor=floor)
+
+
+def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j):
+    """``v_j`` with the wall neighbours' velocity mirrored per pair (``Scene.wall_velocity``
+    "mirror", ``boundary.mirror_wall_velocity_pair``); d_i floored at a quarter spacing."""
+    nf = scene.n_fluid
+    wall = pf.mask & (pf.j >= nf)
+    x_j = _gather(state.x, pf.j)
+    vw = jnp.concatenate([jnp.zeros((nf, scene.dim), v_f.dtype),
+                          wall_velocity(scene, state.kind[nf:], params)])
+    lo, hi, walled = wall_box(scene, v_f.dtype)
+    spacing = (state.m[:nf] / state.rho[:nf]) ** (1.0 / scene.dim)
+    mirrored = mirror_wall_velocity_pair(pf.xij, x_j, v_f, _gather(vw, pf.j), lo, hi, walled,
+                                         d_min=0.25 * spacing[:, None])
+    return jnp.where(wall[..., None], mirrored, v_j)
 
 
 def _gather(values, idx):
@@ -192,7 +226,11 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
                                         p_ref=eos.pressure(scene, params.rho0, params),
                                         floor=floor)
         rho_w = eos.density_from_pressure(scene, p_w, params)
-        v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
+        if scene.wall_velocity == "linear":
+            v_w = _linear_wall_velocity(scene, x[nf:], pw, fluid_mask, g[..., 2:], v_wall,
+                                        floor, 0.25 * (m[nf:] / params.rho0) ** (1 / dim))
+        else:
+            v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
     elif pw is not None:  # virtual particles: own summed density, prescribed velocity
         m_wj = _gather(m, pw.j)
         if scene.density == "summation":
@@ -276,7 +314,10 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
         c += 1
     visc = None
     if scene.viscosity == "morris":
-        visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_j)
+        v_jv = v_j
+        if nw and scene.wall_model == "adami" and scene.wall_velocity == "mirror":
+            v_jv = _mirrored(scene, state, params, pf, v_f, v_j)
+        visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_jv)
     elif scene.viscosity == "strain_rate":
         eps_j = feats[..., c:c + dim * dim].reshape(feats.shape[:2] + (dim, dim))
         form = "symmetric" if scene.pressure_form == "symmetric" else "monaghan"

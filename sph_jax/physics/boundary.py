@@ -27,7 +27,8 @@ import jax.numpy as jnp
 from .terms import Pairs
 
 __all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity",
-           "extrapolate_wall_tensor"]
+           "extrapolate_wall_tensor", "mirror_wall_velocity_pair", "wall_surface",
+           "linear_wall_velocity"]
 
 
 def _shepard(pairs: Pairs, fluid_mask):
@@ -99,3 +100,62 @@ def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f, *, floor=0.
     taylor = t_f + jnp.einsum("tkabc,tkc->tkab", grad_t_f, pairs.xij)
     num = jnp.sum(w[..., None, None] * taylor, axis=1)
     return _mean(num, total, jnp.zeros_like(num), floor)
+
+
+def mirror_wall_velocity_pair(xij, x_j, v_i, v_wall_j, lo, hi, walled, *, d_min):
+    """Per-pair mirrored wall velocity, Morris, Fox & Zhu 1997 JCP 136:214 sec. 3.3:
+
+        v_j = v_wall + (v_wall - v_i) d_j / d_i,
+
+    d_j the wall particle's distance behind the wall surface, d_i the fluid
+    particle's distance in front of the same surface, so that v_i - v_j =
+    (1 + d_j / d_i)(v_i - v_wall): a linear profile through v_wall at the surface,
+    sampled at both particles. Adami's one velocity per wall particle (eq. 23) is
+    the same only for the wall particle whose distance matches its fluid
+    neighbours' kernel-weighted mean distance.
+
+    The surface is the nearest point q_j of the box [lo, hi] (walled axes) to the
+    wall particle; its normal (q_j - x_j) / d_j (diagonal behind a corner).
+    Args:
+      xij ``(T, K, dim)`` x_i - x_j; x_j ``(T, K, dim)``; v_i ``(T, dim)``;
+      v_wall_j ``(T, K, dim)`` prescribed wall velocities; lo, hi ``(dim,)``;
+      walled: per-axis bools (periodic axes have no wall); d_min: floor of d_i
+        (a fluid particle grazing the surface would make the ratio unbounded).
+    Returns ``(T, K, dim)``.
+    """
+    q = jnp.where(jnp.asarray(walled), jnp.clip(x_j, lo, hi), x_j)
+    delta = q - x_j
+    d_j = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
+    safe = jnp.where(d_j > 0, d_j, 1.0)
+    d_i = jnp.sum(xij * delta, axis=-1) / safe - d_j  # (x_i - q_j) . n_j
+    ratio = jnp.where(d_j > 0, d_j / jnp.maximum(d_i, d_min), 0.0)
+    return v_wall_j + ratio[..., None] * (v_wall_j - v_i[:, None, :])
+
+
+def wall_surface(x_w, lo, hi, walled):
+    """Inward unit normal ``(..., dim)`` and depth ``(...,)`` of wall particles behind the
+    faces of the box [lo, hi] on ``walled`` axes: the nearest box point q_w,
+    n_w = (q_w - x_w) / |q_w - x_w| (diagonal behind a corner), d_w = |q_w - x_w|."""
+    q = jnp.where(jnp.asarray(walled), jnp.clip(x_w, lo, hi), x_w)
+    delta = q - x_w
+    d_w = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
+    safe = jnp.where(d_w > 0, d_w, 1.0)
+    return delta / safe[..., None], d_w
+
+
+def linear_wall_velocity(w_sum, wv_sum, wd_sum, d_w, v_wall, *, d_min, floor=0.0):
+    """No-slip velocity of wall particles from a linear profile through the wall:
+
+        v_w = v_wall + (v_wall - <v_f>) d_w / <d_f>,
+
+    <.> Shepard means over the fluid neighbours (weights W_wf), d_f their distance in front
+    of the wall surface, d_w the wall particle's behind it. For v = v_wall + G d it gives
+    v_wall - G d_w exactly, the mirror image at the wall particle's own depth; Adami 2012's
+    2 v_wall - <v_f> (eq. 23) takes the mirror at <d_f> instead, whatever the wall
+    particle's depth (too little shear from the deeper layers, too much from the first).
+    Args: w_sum ``(Tw,)``, wv_sum ``(Tw, dim)``, wd_sum ``(Tw,)`` sums of W, W v_f, W d_f;
+    d_w ``(Tw,)``; v_wall ``(Tw, dim)``; d_min: floor of <d_f>; floor: module note.
+    """
+    v_mean = _mean(wv_sum, w_sum, v_wall, floor)
+    d_mean = _mean(wd_sum, w_sum, d_w, floor)
+    return v_wall + (d_w / jnp.maximum(d_mean, d_min))[:, None] * (v_wall - v_mean)
