@@ -8,6 +8,7 @@ import pytest
 
 import sph_jax
 from sph_jax.analysis import analyse_cavity
+from sph_jax.analysis.cavity import SAMPLING_ORDER
 from sph_jax.analysis.gradients import checked, direction, taylor_test
 from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_min
 from sph_jax.cases import cavity
@@ -79,10 +80,11 @@ def test_observables_agree_with_the_analysis():
     s, _ = sph_jax.simulate(scene, state, params, 400)
     a = analyse_cavity(scene, [s], params, re=100, n_grid=33)
     ref = ghia_reference(100)
-    e_u = float(centreline_error(scene, s, params, ref, components=("u",)))
+    e_u = float(centreline_error(scene, s, params, ref, components=("u",),
+                                 order=SAMPLING_ORDER))
     assert e_u == pytest.approx(a["errors"]["ghia_u_rms"], rel=1e-6)
-    # same grid and paths; the analysis refines the minimum by a quadratic fit
-    assert float(psi_min(scene, s, params)) == pytest.approx(a["psi_min"], rel=0.03)
+    # same grid and paths (Shepard); the analysis refines the minimum by a quadratic fit
+    assert float(psi_min(scene, s, params)) == pytest.approx(a["psi_min_grid"], rel=0.03)
     g = jax.grad(lambda p: psi_min(scene, s, p))(params)
     eps = 1e-6 * float(params.h)  # d psi_min / d h (the interpolation's kernel width)
     fd = [float(psi_min(scene, s, eqx.tree_at(lambda p: p.h, params, params.h + e)))

@@ -1,6 +1,9 @@
 """Post-processing of cavity runs: centrelines, streamfunction, vortex centre, errors.
 
-Velocities at points come from the SPH interpolation of ``interpolation.sample_velocity``.
+Velocities at points come from ``interpolation.sample_velocity``: profiles, the vortex
+centre and psi_min from its quadratic moving-least-squares fit (``SAMPLING_ORDER``; the
+Shepard average smooths the lid boundary layer by ~0.002 U at h = dx), the plotted
+velocity grid and streamfunction from the cheaper Shepard average.
 """
 
 from __future__ import annotations
@@ -11,16 +14,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .interpolation import sample_velocity, sampler
+from .interpolation import extend_walls, sample_velocity, sampler
 from .references import reference_profiles, vortex_centres
 
-__all__ = ["centrelines", "streamfunction",
+SAMPLING_ORDER = 2
+GRID_FRAMES = 16
+
+__all__ = ["centrelines", "streamfunction", "psi_at", "SAMPLING_ORDER",
            "vortex_centre", "stagnation_point", "profile_errors", "analyse_cavity", "velocity_grid",
            "strip_profile", "sample_centreline"]
 
 
-def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
-    """u(y) on x = L/2 and v(x) on y = L/2, averaged over ``states`` (list or one state).
+def centrelines(scene, states, params, y_points, x_points, *, length=1.0,
+                order=SAMPLING_ORDER, extended=False):
+    """u(y) on x = L/2 and v(x) on y = L/2, averaged over ``states`` (list or one state),
+    sampled with ``sample_velocity(order=order)`` (``extended``: the states come from
+    ``interpolation.extend_walls``).
 
     Returns ``(u, v)`` numpy arrays in units of the state, at the given positions
     (in units of ``length``).
@@ -30,7 +39,7 @@ def centrelines(scene, states, params, y_points, x_points, *, length=1.0):
     xp = np.asarray(x_points) * length
     pu = np.stack([np.full_like(yp, 0.5 * length), yp], 1)
     pv = np.stack([xp, np.full_like(xp, 0.5 * length)], 1)
-    f = sampler(scene)
+    f = sampler(scene, order, extended)
     pts = jnp.asarray(np.concatenate([pu, pv]))
     acc = np.zeros((len(pts), 2))
     for s in states:
@@ -86,13 +95,13 @@ def sample_centreline(scene, states, params, positions, *, component, method="sp
     return u if component == "u" else v
 
 
-def velocity_grid(scene, states, params, n_grid=101, *, length=1.0):
-    """Time-averaged (u, v) on an ``n_grid x n_grid`` node grid over [0, L]^2."""
+def velocity_grid(scene, states, params, n_grid=101, *, length=1.0, extended=False):
+    """Time-averaged (u, v) on an ``n_grid x n_grid`` node grid over [0, L]^2 (Shepard)."""
     states = states if isinstance(states, (list, tuple)) else [states]
     g = np.linspace(0.0, length, n_grid)
     xx, yy = np.meshgrid(g, g, indexing="ij")
     pts = jnp.asarray(np.stack([xx.ravel(), yy.ravel()], 1))
-    f = sampler(scene)
+    f = sampler(scene, 0, extended)
     acc = np.zeros((len(pts), 2))
     for s in states:
         for k in range(0, len(pts), 4096):
@@ -138,30 +147,54 @@ def vortex_centre(g, psi):
     return (float(g[i] + step[0]), float(g[j] + step[1])), float(psi_min)
 
 
-def stagnation_point(scene, states, params, guess, *, iters=12):
+def psi_at(scene, states, params, point, *, order=SAMPLING_ORDER, n_quad=48, extended=False):
+    """psi at ``point`` = integral of u(x_p, y) dy from the bottom wall (psi = 0 there) to
+    y_p, Gauss-Legendre with ``n_quad`` points, u frame-averaged over ``states``."""
+    states = states if isinstance(states, (list, tuple)) else [states]
+    xq, wq = np.polynomial.legendre.leggauss(n_quad)
+    y0 = float(scene.fluid_lo[1]) if scene.fluid_lo is not None else 0.0  # the bottom wall
+    yq = y0 + 0.5 * (point[1] - y0) * (xq + 1.0)
+    pts = np.stack([np.full_like(yq, point[0]), yq], 1).astype(np.asarray(states[0].x).dtype)
+    f = sampler(scene, order, extended)
+    u = np.mean([np.asarray(f(s, params, jnp.asarray(pts)))[:, 0] for s in states], axis=0)
+    return float(0.5 * (point[1] - y0) * np.sum(wq * u))
+
+
+def stagnation_point(scene, states, params, guess, *, iters=12, order=SAMPLING_ORDER,
+                     extended=False, tol=1e-7):
     """Vortex centre as the zero of the time-averaged interpolated velocity.
 
     The extremum of psi is where u = dpsi/dy and v = -dpsi/dx both vanish;
     Newton's method on the SPH-interpolated (u, v) (Jacobian by ``jax.jacfwd``)
     locates it without the grid quantisation and the integration error of psi.
-    Returns the point ``(dim,)``, or ``guess`` if Newton leaves its neighbourhood.
+    Stops after ``iters`` steps or a step below ``tol`` h. Returns the point ``(dim,)``,
+    or ``guess`` if Newton leaves its neighbourhood.
     """
     states = states if isinstance(states, (list, tuple)) else [states]
     stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *states)
-    newton = _newton_step(scene)
+    newton = _newton_step(scene, order, extended)
     g0 = jnp.asarray(guess, states[0].x.dtype)
     p = g0
     for _ in range(iters):
-        p = newton(stacked, params, p)
+        p, last = newton(stacked, params, p), p
+        if float(jnp.max(jnp.abs(p - last))) < tol * float(params.h):
+            break
     ok = bool(jnp.all(jnp.isfinite(p))) and float(jnp.linalg.norm(p - g0)) < 2 * float(params.h)
     return np.asarray(p) if ok else np.asarray(g0)
 
 
 @functools.lru_cache(maxsize=32)
-def _newton_step(scene):
+def _extender(scene):
+    """``interpolation.extend_walls`` jitted per scene."""
+    return jax.jit(lambda s, prm: extend_walls(scene, s, prm))
+
+
+@functools.lru_cache(maxsize=32)
+def _newton_step(scene, order, extended):
     """One Newton step towards the zero of the frame-averaged velocity, jitted per scene."""
     def mean_v(stacked, prm, p):
-        f = jax.vmap(lambda s: sample_velocity(scene, s, prm, p[None])[0])
+        f = jax.vmap(lambda s: sample_velocity(scene, s, prm, p[None], order=order,
+                                               extended=extended)[0])
         return jnp.mean(f(stacked), axis=0)
 
     def step(stacked, prm, p):
@@ -178,36 +211,58 @@ def profile_errors(ref, own):
     return {"rms": float(np.sqrt(np.mean(d**2))), "max": float(np.max(np.abs(d)))}
 
 
-def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n_grid=101):
+def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n_grid=101,
+                   order=SAMPLING_ORDER):
     """Centrelines, vortex centre, psi_min and errors against the references at ``re``.
 
-    ``states``: frames to average (e.g. the last saved ones). Velocities are
+    ``states``: frames to average (e.g. the last saved ones); ``order``: the sampling
+    (``interpolation.sample_velocity``) of profiles, centre and psi_min. Velocities are
     scaled by ``lid_velocity``, positions by ``length``, psi by both.
     Returns a dict (numpy / float values), with ``errors`` holding
-    ``{ref}_{u|v}_{rms|max}`` and ``vortex_distance`` where a reference exists.
+    ``{ref}_{u|v}_{rms|max}`` for each reference (``converged`` first, at Ghia's
+    stations: ``references.converged``), ``converged_vortex_distance`` and
+    ``converged_psi_min_rel`` ((psi_min - ref) / |ref|, > 0: too weak), and
+    ``vortex_distance`` to the published centre (Ghia's at Re = 100) where one exists.
     """
     refs = reference_profiles(re)
+    states = states if isinstance(states, (list, tuple)) else [states]
+    # each frame's wall extension once for all the samples below
+    extend = _extender(scene)
+    states = [extend(s, params) for s in states]
     fine = np.linspace(0.0, 1.0, 201)
-    u_f, v_f = centrelines(scene, states, params, fine, fine, length=length)
+    u_f, v_f = centrelines(scene, states, params, fine, fine, length=length, order=order,
+                           extended=True)
     out = {"fine": {"s": fine, "u": u_f / lid_velocity, "v": v_f / lid_velocity}}
     errors = {}
     for name, ref in refs.items():
         (ys, ur), (xs, vr) = ref["u"], ref["v"]
-        u, v = centrelines(scene, states, params, ys, xs, length=length)
+        u, v = centrelines(scene, states, params, ys, xs, length=length, order=order,
+                           extended=True)
         u, v = u / lid_velocity, v / lid_velocity
         out[name] = {"y": ys, "u_ref": ur, "u": u, "x": xs, "v_ref": vr, "v": v}
         for comp, r, o in (("u", ur, u), ("v", vr, v)):
             e = profile_errors(r, o)
             errors[f"{name}_{comp}_rms"] = e["rms"]
             errors[f"{name}_{comp}_max"] = e["max"]
-    g, ug, vg = velocity_grid(scene, states, params, n_grid, length=length)
+    # the plotted field (and Newton's first guess) from at most GRID_FRAMES frames spread
+    # over the window: 1e4 points per frame
+    every = max(1, -(-len(states) // GRID_FRAMES))
+    g, ug, vg = velocity_grid(scene, states[::every], params, n_grid, length=length,
+                              extended=True)
     psi = streamfunction(g / length, ug / lid_velocity, vg / lid_velocity)
-    centre_grid, psi_min = vortex_centre(g / length, psi)
-    centre = tuple(float(c) for c in stagnation_point(
-        scene, states, params, np.asarray(centre_grid) * length) / length)
+    centre_grid, psi_min_grid = vortex_centre(g / length, psi)
+    centre_l = stagnation_point(scene, states, params, np.asarray(centre_grid) * length,
+                                order=order, extended=True)
+    centre = tuple(float(c) for c in centre_l / length)
+    psi_min = psi_at(scene, states, params, centre_l, order=order,
+                     extended=True) / (length * lid_velocity)
     out["vortex_centre_grid"] = centre_grid
     out.update(grid=g / length, ugrid=ug / lid_velocity, vgrid=vg / lid_velocity, psi=psi,
-               vortex_centre=centre, psi_min=psi_min)
+               vortex_centre=centre, psi_min=psi_min, psi_min_grid=psi_min_grid)
+    if "converged" in refs:
+        xc, yc, pm = refs["converged"]["vortex"]
+        errors["converged_vortex_distance"] = float(np.hypot(centre[0] - xc, centre[1] - yc))
+        errors["converged_psi_min_rel"] = float((psi_min - pm) / abs(pm))
     refc = [r for r in vortex_centres() if r["re"] == float(re) and np.isfinite(r["yc"])]
     if refc:
         r0 = refc[0]

@@ -34,18 +34,21 @@ def kinetic_energy(scene: Scene, state: State):
 
 
 def centreline_profile(scene: Scene, state: State, params: Params, positions, *,
-                       component: str = "u", length: float = 1.0):
+                       component: str = "u", length: float = 1.0, order: int = 0):
     """u(y) on x = L/2 (``component="u"``) or v(x) on y = L/2 (``"v"``) at ``positions``.
 
-    Args: positions ``(M,)`` in units of ``length``. Returns ``(M,)`` in the
-    state's velocity units.
+    Args: positions ``(M,)`` in units of ``length``; order: ``sample_velocity``'s (0,
+    Shepard, is the objectives' default: cheap under ``grad``; the cavity analysis
+    samples with 2, ``analysis.cavity.SAMPLING_ORDER``, which removes Shepard's
+    smoothing bias). Returns ``(M,)`` in the state's velocity units.
     """
     if component not in ("u", "v"):
         raise ValueError(f"component must be 'u' or 'v', got component={component!r}")
     s = jnp.asarray(positions, state.x.dtype) * length
     half = jnp.full_like(s, 0.5 * length)
     pts = jnp.stack([half, s], 1) if component == "u" else jnp.stack([s, half], 1)
-    return sample_velocity(scene, state, params, pts)[:, 0 if component == "u" else 1]
+    return sample_velocity(scene, state, params, pts, order=order)[
+        :, 0 if component == "u" else 1]
 
 
 def ghia_reference(re: int) -> dict:
@@ -74,7 +77,8 @@ def _residuals(profile, reference: dict, components, u_scale):
 
 
 def centreline_residuals(scene: Scene, state: State, params: Params, reference: dict, *,
-                         length: float = 1.0, lid_velocity=None, components=("u", "v")):
+                         length: float = 1.0, lid_velocity=None, components=("u", "v"),
+                         order: int = 0):
     """own / U - reference at every reference point, u points first: ``(M,)``.
 
     Args as ``centreline_error``; the least-squares residuals behind it (for
@@ -82,12 +86,13 @@ def centreline_residuals(scene: Scene, state: State, params: Params, reference: 
     """
     u_scale = params.lid_velocity if lid_velocity is None else lid_velocity
     return _residuals(lambda c, pos: centreline_profile(scene, state, params, pos, component=c,
-                                                        length=length),
+                                                        length=length, order=order),
                       reference, components, u_scale)
 
 
 def centreline_error(scene: Scene, state: State, params: Params, reference: dict, *,
-                     length: float = 1.0, lid_velocity=None, components=("u", "v")):
+                     length: float = 1.0, lid_velocity=None, components=("u", "v"),
+                     order: int = 0):
     """RMS difference between the state's centreline profiles and ``reference``.
 
     Args:
@@ -95,16 +100,17 @@ def centreline_error(scene: Scene, state: State, params: Params, reference: dict
         in units of U) - e.g. ``ghia_reference(100)``, any table, or another
         run's ``centreline_profile`` values; either component may be missing.
       lid_velocity: the velocity scale U (default ``params.lid_velocity``, traced).
+      order: the sampling (``centreline_profile``).
     Returns a scalar: sqrt(mean over every reference point of (own / U - ref)^2).
     """
     r = centreline_residuals(scene, state, params, reference, length=length,
-                             lid_velocity=lid_velocity, components=components)
+                             lid_velocity=lid_velocity, components=components, order=order)
     return jnp.sqrt(jnp.mean(r**2))
 
 
 def averaged_centreline_error(scene: Scene, frames: State, params: Params, reference: dict,
                               *, length: float = 1.0, lid_velocity=None,
-                              components=("u", "v")):
+                              components=("u", "v"), order: int = 0):
     """``centreline_error`` of the time-averaged profiles of ``frames``.
 
     ``frames``: a ``State`` stacked along a leading axis (``simulate``'s frames
@@ -116,7 +122,7 @@ def averaged_centreline_error(scene: Scene, frames: State, params: Params, refer
 
     def mean_profile(c, pos):
         return jnp.mean(jax.vmap(lambda s: centreline_profile(
-            scene, s, params, pos, component=c, length=length))(frames), axis=0)
+            scene, s, params, pos, component=c, length=length, order=order))(frames), axis=0)
 
     r = _residuals(mean_profile, reference, components, u_scale)
     return jnp.sqrt(jnp.mean(r**2))
