@@ -15,7 +15,10 @@ from sph_jax.cli import main
 def test_setup_counts_and_kinds():
     scene, state, params = cavity.setup(re=100.0, nx=20)
     assert scene.n_fluid == 400
-    assert scene.n_wall + scene.n_moving == 26 * 26 - 400  # 3 layers for quintic, h = dx
+    # 4 layers for the quintic's support 3 h = 3.6 dx (h = 1.2 dx); 3 at h = dx
+    assert scene.n_wall + scene.n_moving == 28 * 28 - 400
+    s1, _, _ = cavity.setup(re=100.0, nx=20, h_factor=1.0)
+    assert s1.n_wall + s1.n_moving == 26 * 26 - 400
     kind = np.asarray(state.kind)
     x = np.asarray(state.x)
     assert np.all(x[kind == 2][:, 1] > 1.0) and np.all(kind[: scene.n_fluid] == 0)
@@ -79,27 +82,34 @@ def test_cli_bad_argument_is_a_clear_error(capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("nx", [50])
-def test_cavity_re100_matches_ghia(nx, tmp_path):
+def test_cavity_re100_against_the_converged_solution(nx, tmp_path):
     from sph_jax.jobs import cavity as job
 
     s = job.run(str(tmp_path), re=100.0, nx=nx, progress=False)
     e = s["errors"]
+    # measured (issue 16): converged u RMS 0.0038, v 0.0020, centre 0.0004, psi_min 1.1 %
+    # weak; a run's averages scatter by ~0.001
+    assert e["converged_u_rms"] <= 0.005 and e["converged_v_rms"] <= 0.003, e
+    assert e["converged_vortex_distance"] <= 0.003 and e["converged_psi_min_rel"] < 0.02, e
     assert e["ghia_u_rms"] <= 0.008 and e["ghia_v_rms"] <= 0.010, e
-    assert e["vortex_distance"] <= 0.010, e
 
 
-def test_cavity_re100_nx20_reaches_steady_state_near_ghia(tmp_path):
+def test_cavity_re100_nx20_reaches_steady_state_near_the_converged_solution(tmp_path):
     """The main job's accuracy in the default suite: Re = 100 at nx = 20 (float32, the job's
-    own rules) to its steady stop, about 30 s here. It gives u RMS 0.0117, v RMS 0.0105 and
-    a vortex centre 0.0092 L from Ghia's; the bounds are 1.25x that. A broken term (viscosity,
-    pressure, the walls' no-slip) moves these by far more (nx = 50 halves them)."""
+    own rules) to its steady stop. Against the converged solution it gives u RMS 0.0177,
+    v RMS 0.0070, a vortex centre 0.0013 L off and psi_min 4.0 % weak (Ghia: u 0.0160,
+    v 0.0054); the bounds are 1.25x that (the centre: + 0.003, a run's scatter). A broken
+    term (viscosity, pressure, the walls' no-slip) moves these by far more (nx = 50 divides
+    the profile errors by 3-4)."""
     from sph_jax.jobs import cavity as job
 
     s = job.run(str(tmp_path), re=100.0, nx=20, progress=False)
     assert s["steady"] and not s["failed"] and s["dtype"] == "float32", s
     e = s["errors"]
-    assert e["ghia_u_rms"] <= 0.0146 and e["ghia_v_rms"] <= 0.0131, e
-    assert e["vortex_distance"] <= 0.0115, e
+    assert e["converged_u_rms"] <= 0.0221 and e["converged_v_rms"] <= 0.0088, e
+    assert e["converged_vortex_distance"] <= 0.0043, e
+    assert 0 < e["converged_psi_min_rel"] <= 0.050, e
+    assert e["ghia_u_rms"] <= 0.020 and e["ghia_v_rms"] <= 0.0131, e
 
 
 def test_physical_units_are_dynamically_similar():
@@ -124,7 +134,7 @@ def test_reference_data():
     assert np.isfinite(references.ghia(100)["u"][1]).all()
     bp = references.botella_peyret(1000)
     assert bp["u"][0][0] == 0.0 and bp["u"][1][-1] == 1.0
-    assert set(references.reference_profiles(1000)) == {"ghia", "botella"}
+    assert list(references.reference_profiles(1000)) == ["converged", "ghia", "botella"]
     with pytest.raises(ValueError, match="re"):
         references.ghia(150)
 
@@ -145,13 +155,14 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
 
 def test_low_reynolds_sound_speed_rule_keeps_fluid_inside():
     # with c0 = 10 U a particle crosses the lid surface by step 97 (+0.08 dx by step 300,
-    # +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin)
+    # +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin); measured
+    # at h = dx, where the rule's constants come from (the default is 1.2 dx since issue 16)
     from sph_jax.studies.stability import wall_excursion
 
     assert cavity.sound_speed_factor(10.0, 40) == pytest.approx(20.0)
     assert cavity.sound_speed_factor(100.0, 50) == 10.0
     for c0, inside in ((None, True), (10.0, False)):
-        scene, state, params = cavity.setup(re=10.0, nx=40,
+        scene, state, params = cavity.setup(re=10.0, nx=40, h_factor=1.0,
                                             **({} if c0 is None else {"c0_factor": c0}))
         res = sph_jax.run(scene, state, params, n_steps=300, chunk_steps=300, save_every=5,
                           progress=False)

@@ -5,10 +5,14 @@ The unit square [0, L]^2 filled with fluid on a cell-centred lattice of
 (Adami et al. 2012). The wall particles above y = L form the lid, moving at
 ``U`` in +x. Nondimensional units U = L = rho0 = 1 by default, Re = U L / nu.
 
-Default method ("modern"): quintic spline with h = dx (support 3 dx,
-3 wall layers), summation density, linear equation of state with c0 = 10 U,
-Morris viscosity, transport-velocity formulation with p_b = rho0 c0^2, kick-
-drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
+Default method ("modern"): quintic spline with h = 1.2 dx (``MODERN_H_FACTOR``; support
+3.6 dx, 4 wall layers), summation density, linear equation of state with c0 = 10 U,
+Morris viscosity with the walls' velocity continued linearly through the wall
+(``Scene.wall_velocity="linear"``: against the converged solution at Re = 100, nx = 50,
+centreline RMS u 0.0075 -> 0.0055, v 0.0045 -> 0.0040, vortex centre 0.0028 -> 0.0017
+from Adami 2012's mirror, at the same cost; ``studies.accuracy``), transport-velocity
+formulation with p_b = rho0 c0^2, kick-drift-kick at 0.9 of the stable dt (notes in
+``docs/physics-notes.md``).
 
 ``scheme="thesis"`` is the seed thesis's set-up (chapter 5.3, after Liu & Liu
 2003 sec. 4.5): L = 1e-3 m, water, 40 x 40 fluid particles and one layer of
@@ -84,10 +88,16 @@ from ..engine.core import Kind, Params, Scene, State
 from ..engine.step import stable_dt
 from ._lattice import grid_points, h_max_for, override, positive, positive_int, wall_layers, with_dt
 
-__all__ = ["setup", "setup_thesis", "sound_speed_factor", "thesis_sound_speed_factor",
+__all__ = ["setup", "setup_thesis", "MODERN_H_FACTOR", "sound_speed_factor",
+           "thesis_sound_speed_factor",
            "GHIA_VORTEX_RE100", "SCHEMES"]
 
 SCHEMES = ("modern", "thesis")
+# h / dx of the modern scheme. Against the converged solution at Re = 100, nx = 50 (linear
+# wall velocity, studies.accuracy): h = 1.2 dx gave centreline RMS u 0.0038, v 0.0020, vortex
+# centre 0.0004, psi_min 1.1 % weak; h = dx gave 0.0055, 0.0040, 0.0017, 2.4 %: with ~41
+# neighbours instead of ~28 the kernel sums and the particle noise are both smaller.
+MODERN_H_FACTOR = 1.2
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
@@ -157,7 +167,7 @@ def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", *
 
 
 def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
-          h_factor: float = 1.0, c0_factor: float | None = None, pb_factor: float = 1.0,
+          h_factor: float = MODERN_H_FACTOR, c0_factor: float | None = None, pb_factor: float = 1.0,
           cfl: float = 0.9, length: float = 1.0, lid_velocity: float = 1.0,
           rho0: float = 1.0, density: str = "summation", transport_velocity: bool = True,
           pressure_form: str = "adami", gamma: float = 1.0, skin_factor: float = 0.3,
@@ -211,7 +221,7 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         box_lo=(lo, lo), box_hi=(hi, hi), periodic=(False, False), kernel=kernel,
         h_max=h_max_for(h), skin=skin_factor * dx, density=density, pressure_form=pressure_form,
         viscosity=True, transport_velocity=transport_velocity, body_force=False,
-        wall_model="adami", gamma=gamma, lid_direction=(1.0, 0.0),
+        wall_model="adami", wall_velocity="linear", gamma=gamma, lid_direction=(1.0, 0.0),
         fluid_lo=(0.0, 0.0), fluid_hi=(length, length),
         escape_margin=0.5 * dx,  # through the wall: past its first particle row
     )

@@ -205,7 +205,7 @@ class CavitySettings:
         pressure variations of inertia and of viscosity over rho0 c0^2 (modern scheme)."""
         nx = 50 if self.nx is None else self.nx
         c0 = self.options.get("c0_factor") or cavity.sound_speed_factor(
-            self.run_re, nx, h_factor=self.options.get("h_factor", 1.0))
+            self.run_re, nx, h_factor=self.options.get("h_factor", cavity.MODERN_H_FACTOR))
         return max(1.0, 1.0 / self.run_re) / c0**2
 
 
