@@ -1,6 +1,7 @@
 """Command line: ``sph-jax cavity --re 100 --nx 50 --out DIR`` (also ``taylor-green``,
-``poiseuille``, ``sweep``, ``report``, ``bench``, ``stress``). Argument parsing only: the run
-rules are the jobs' (``sph_jax.jobs``); every case takes ``--from DIR`` to rerun a run.
+``poiseuille``, ``sweep``, ``report``, ``bench``, ``stress``, ``accuracy``). Argument parsing
+only: the run rules are the jobs' (``sph_jax.jobs``); every case takes ``--from DIR`` to rerun
+a run.
 
 Exit codes: 0 the run finished (steady, or at its end time), 1 it failed (the message names
 the step and the cause; ``summary.json`` has them), 2 bad input (an argument out of range, an
@@ -189,6 +190,24 @@ def _stress(a) -> int:
     return 0 if s["defaults_stable"] else 1
 
 
+def _accuracy(a) -> int:
+    from .studies import accuracy
+
+    if a.study == "budget":
+        accuracy.budget(a.out, variants=a.variants)
+        print(f"wrote {a.out}/budget.json and budget.md")
+    elif a.study == "convergence":
+        cases = None if a.cases is None else [(float(re), int(nx)) for re, nx in
+                                               (c.split(":") for c in a.cases)]
+        accuracy.convergence(a.out, configs=a.configs, **({"cases": cases} if cases else {}))
+        print(f"wrote {a.out}/convergence.json, convergence.md and error_vs_time.png")
+    else:
+        from .analysis import converged
+
+        converged.main(["--grids", *map(str, a.grids), "--out", a.table])
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sph-jax", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -237,12 +256,26 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--nx-modern", type=int, default=None, help="default 50 (12 with --quick)")
     r.add_argument("--rewrite", action="store_true",
                    help="re-render report.md and the figures from OUT/report.json, no runs")
+    acc = sub.add_parser("accuracy", help="errors against the converged solution: the error "
+                         "budget, the convergence study, or the reference table itself")
+    acc.add_argument("study", choices=["budget", "convergence", "reference"])
+    acc.add_argument("--out", default="accuracy_out")
+    acc.add_argument("--variants", nargs="+", default=None,
+                     help="budget: names in sph_jax.studies.accuracy.BUDGET (default all)")
+    acc.add_argument("--configs", nargs="+", default=None,
+                     help="convergence: names in sph_jax.studies.accuracy.CONFIGS")
+    acc.add_argument("--cases", nargs="+", default=None, metavar="RE:NX",
+                     help="convergence: cases, e.g. 100:25 100:50 (default accuracy.CASES)")
+    acc.add_argument("--grids", type=int, nargs=3, default=[128, 256, 512],
+                     help="reference: the three finite-difference grids (cells per side)")
+    acc.add_argument("--table", default="cavity_converged.csv",
+                     help="reference: where to write the table")
     return ap
 
 
 COMMANDS = {"cavity": _cavity, "taylor-green": _taylor_green, "poiseuille": _poiseuille,
             "sweep": _sweep, "report": _report, "bench": _bench,
-            "stress": _stress}
+            "stress": _stress, "accuracy": _accuracy}
 
 
 def main(argv=None) -> int:

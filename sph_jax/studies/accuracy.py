@@ -1,0 +1,248 @@
+"""Accuracy against the converged solution: the error budget and the convergence study.
+
+Every error here is against ``analysis.converged`` (finite differences, Richardson-
+extrapolated; ``references.converged``) at Ghia's stations, with Ghia's kept beside.
+
+* ``budget(out)``: the cavity at Re = 100, nx = 50, the main job's rules, changing one
+  ingredient at a time from the default (``BUDGET``), plus the post-processing's own
+  error (``sampling_error``: the converged field put on the particles and analysed as a
+  run is). Writes ``budget.json`` and ``budget.md``.
+* ``convergence(out)``: errors, observed order in dx and wall time over resolutions and Re
+  for each method configuration (``CONFIGS``); ``convergence.json``, ``convergence.md`` and
+  ``error_vs_time.png`` (one line per configuration).
+
+Each run is a fresh process (``python -m sph_jax.studies.accuracy --one``), so that its
+wall time includes its compilation and no run sees another's caches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["BUDGET", "CONFIGS", "CASES", "budget", "convergence", "sampling_error", "run_one",
+           "ERROR_KEYS"]
+
+ERROR_KEYS = ("converged_u_rms", "converged_v_rms", "converged_u_max", "converged_v_max",
+              "converged_vortex_distance", "converged_psi_min_rel", "ghia_u_rms", "ghia_v_rms")
+
+# One change at a time from the defaults (settings of jobs.cavity.CavitySettings).
+BUDGET = {
+    "default": ("the main job (quintic, h = 1.2 dx, linear wall velocity, c0 = 10 U)", {}),
+    "walls: Adami velocity": ("Adami 2012's mirrored wall velocity 2 v_w - <v_f>",
+                              {"options": {"wall_velocity": "adami"}}),
+    "walls: per-pair mirror": ("Morris 1997's per-pair mirror",
+                               {"options": {"wall_velocity": "mirror"}}),
+    "kernel: h = dx": ("quintic spline, h = dx (3 wall layers)", {"options": {"h_factor": 1.0}}),
+    "kernel: Wendland C2, h = 1.5 dx": ("Wendland C2 (support 3 dx)",
+                                        {"options": {"kernel": "wendland_c2",
+                                                     "h_factor": 1.5}}),
+    "Mach: c0 = 20 U": ("half the Mach number (and dt), p_b = rho0 c0^2 four times larger",
+                        {"options": {"c0_factor": 20.0}}),
+    "Mach: c0 = 20 U, same p_b": ("half the Mach number, the background pressure kept",
+                                  {"options": {"c0_factor": 20.0, "pb_factor": 0.25}}),
+    "disorder: p_b / 2": ("half the transport velocity's background pressure",
+                          {"options": {"pb_factor": 0.5}}),
+    "disorder: no transport velocity": ("plain WCSPH, no background-pressure shifting",
+                                        {"options": {"transport_velocity": False}}),
+    "averaging: 1 L/U": ("results from the last 1 L/U instead of 2 W = 20 L/U",
+                         {"average_time": 1.0}),
+}
+
+# Method configurations of the convergence study: today's default and the one before.
+CONFIGS = {"default": {},
+           "before (Adami walls, h = dx)": {"options": {"wall_velocity": "adami",
+                                                        "h_factor": 1.0}}}
+CASES = ((100.0, 25), (100.0, 50), (100.0, 100), (400.0, 50), (400.0, 100), (1000.0, 50),
+         (1000.0, 100))
+
+
+def run_one(settings: dict, out: str) -> dict:
+    """One cavity job (in this process): its errors, status and times."""
+    from ..jobs import cavity
+
+    t0 = time.perf_counter()
+    s = cavity.run(out, force=True, progress=False, **settings)
+    row = {"status": s["status"], "re": s["re"], "nx": s["nx"], "n_steps": s.get("n_steps"),
+           "t_end": s.get("t_end"), "wall_s": time.perf_counter() - t0,
+           "run_s": s.get("run_s"), "compile_s": s.get("compile_s")}
+    if "errors" in s:
+        e = s["errors"]
+        row.update({k: e.get(k) for k in ERROR_KEYS}, vortex_centre=s["vortex_centre"],
+                   psi_min=s["psi_min"])
+    return row
+
+
+def _spawn(settings: dict, out: pathlib.Path) -> dict:
+    cmd = [sys.executable, "-m", "sph_jax.studies.accuracy", "--one", json.dumps(settings),
+           str(out)]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        return {"status": "failed", "message": p.stderr[-1500:], **settings}
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: int = 2,
+                   **options) -> dict:
+    """The post-processing's own error: the finite-difference solution on an ``n_fd`` grid,
+    its velocity put on the particles of the cavity set-up (``options``: its Scene options)
+    and analysed as a run is (``analysis.cavity.analyse_cavity``), against that same field's
+    exact centrelines and vortex. Returns RMS / max errors, vortex distance and the psi_min
+    bias."""
+    import equinox as eqx
+    import jax.numpy as jnp
+    import scipy.interpolate as si
+
+    from ..analysis import converged as fd
+    from ..analysis.cavity import analyse_cavity, centrelines
+    from ..analysis.references import GHIA_STATIONS_U, GHIA_STATIONS_V
+    from ..cases import cavity
+
+    psi, _ = fd.solve_cavity(n_fd, fd._continuation((re,)))[float(re)]
+    g = np.linspace(0.0, 1.0, n_fd + 1)
+    field = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
+    scene, state, params = cavity.setup(re=re, nx=nx, **options)
+    x = np.asarray(state.x[:scene.n_fluid])
+    v = np.stack([field.ev(x[:, 0], x[:, 1], dy=1), -field.ev(x[:, 0], x[:, 1], dx=1)], 1)
+    state = eqx.tree_at(lambda s: s.v, state,
+                        state.v.at[:scene.n_fluid].set(jnp.asarray(v, state.v.dtype)))
+    ys, xs = np.asarray(GHIA_STATIONS_U), np.asarray(GHIA_STATIONS_V)
+    u_s, v_s = centrelines(scene, [state], params, ys, xs, order=order)
+    du, dv = u_s - fd.centreline_u(psi, ys), v_s - fd.centreline_v(psi, xs)
+    a = analyse_cavity(scene, [state], params, re=re, order=order)
+    xc, yc, pm = fd.primary_vortex(psi)
+    return {"u_rms": float(np.sqrt(np.mean(du**2))), "u_max": float(np.abs(du).max()),
+            "v_rms": float(np.sqrt(np.mean(dv**2))), "v_max": float(np.abs(dv).max()),
+            "vortex_distance": float(np.hypot(a["vortex_centre"][0] - xc,
+                                              a["vortex_centre"][1] - yc)),
+            "psi_min_rel": float((a["psi_min"] - pm) / abs(pm))}
+
+
+def _table(rows, first_col):
+    head = (f"| {first_col} | u RMS | v RMS | u max | v max | centre dist | psi_min rel | "
+            "Ghia u RMS | Ghia v RMS | steps | t_end | wall s |")
+    lines = [head, "|" + "---|" * 12]
+    for name, r in rows:
+        if r.get("converged_u_rms") is None:
+            lines.append(f"| {name} | {r.get('status')} |" + " - |" * 10)
+            continue
+        lines.append(
+            f"| {name} | {r['converged_u_rms']:.4f} | {r['converged_v_rms']:.4f} | "
+            f"{r['converged_u_max']:.4f} | {r['converged_v_max']:.4f} | "
+            f"{r['converged_vortex_distance']:.4f} | {100 * r['converged_psi_min_rel']:+.2f} % | "
+            f"{r['ghia_u_rms'] if r['ghia_u_rms'] is not None else float('nan'):.4f} | "
+            f"{r['ghia_v_rms'] if r['ghia_v_rms'] is not None else float('nan'):.4f} | "
+            f"{r['n_steps']} | {r['t_end']:.4g} | {r['wall_s']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def budget(out_dir, *, variants=None, re: float = 100.0, nx: int = 50, log=print) -> dict:
+    """The error budget (module docstring): ``budget.json`` and ``budget.md`` in ``out_dir``."""
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for name in (variants or BUDGET):
+        why, settings = BUDGET[name]
+        row = _spawn({"re": re, "nx": nx, **settings}, out / _slug(name))
+        rows[name] = {"why": why, **row}
+        log(f"{name}: " + ", ".join(f"{k} {row.get(k)}" for k in
+                                   ("status", "converged_u_rms", "converged_v_rms",
+                                    "converged_psi_min_rel", "wall_s")))
+    samp = sampling_error(re, nx)
+    result = {"re": re, "nx": nx, "runs": rows, "sampling": samp}
+    (out / "budget.json").write_text(json.dumps(result, indent=1))
+    md = _table(list(rows.items()), "change from the default")
+    md += (f"\nPost-processing alone (the converged field on the particles, analysed as a "
+           f"run): u RMS {samp['u_rms']:.4f}, v RMS {samp['v_rms']:.4f}, centre "
+           f"{samp['vortex_distance']:.4f}, psi_min {100 * samp['psi_min_rel']:+.2f} %.\n")
+    (out / "budget.md").write_text(md)
+    log(md)
+    return result
+
+
+def convergence(out_dir, *, configs=None, cases=CASES, log=print) -> dict:
+    """Errors against the converged solution over ``cases`` ((re, nx) pairs) for each of
+    ``configs`` (names in ``CONFIGS``): ``convergence.json``, ``convergence.md``,
+    ``error_vs_time.png``; the observed order in dx between successive nx at each Re."""
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = {}
+    for cname in (configs or CONFIGS):
+        rows = []
+        for re, nx in cases:
+            row = _spawn({"re": re, "nx": nx, **CONFIGS[cname]},
+                         out / f"{_slug(cname)}_re{re:g}_nx{nx}")
+            rows.append(row)
+            log(f"{cname} Re {re:g} nx {nx}: u RMS {row.get('converged_u_rms')}, v RMS "
+                f"{row.get('converged_v_rms')}, {row.get('wall_s', 0):.0f} s")
+        result[cname] = rows
+    md = ""
+    for cname, rows in result.items():
+        md += f"\n### {cname}\n\n" + _table([(f"Re {r['re']:g}, nx {r['nx']}", r) for r in rows],
+                                             "case")
+        md += "\n" + _orders(rows) + "\n"
+    (out / "convergence.json").write_text(json.dumps(result, indent=1))
+    (out / "convergence.md").write_text(md)
+    _plot(out / "error_vs_time.png", result)
+    log(md)
+    return result
+
+
+def _orders(rows) -> str:
+    """Observed order log(e1 / e2) / log(nx2 / nx1) of u and v RMS between successive nx."""
+    lines = []
+    for re in sorted({r["re"] for r in rows}):
+        rs = sorted((r for r in rows if r["re"] == re and r.get("converged_u_rms")),
+                    key=lambda r: r["nx"])
+        for a, b in zip(rs, rs[1:]):
+            k = np.log(b["nx"] / a["nx"])
+            lines.append(f"Re {re:g}, nx {a['nx']} -> {b['nx']}: observed order u "
+                         f"{np.log(a['converged_u_rms'] / b['converged_u_rms']) / k:.2f}, v "
+                         f"{np.log(a['converged_v_rms'] / b['converged_v_rms']) / k:.2f}")
+    return "\n".join(lines)
+
+
+def _plot(path, result):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for cname, rows in result.items():
+        for ax, key in zip(axes, ("converged_u_rms", "converged_v_rms")):
+            for re in sorted({r["re"] for r in rows}):
+                rs = sorted((r for r in rows if r["re"] == re and r.get(key)),
+                            key=lambda r: r["wall_s"])
+                if rs:
+                    ax.loglog([r["wall_s"] for r in rs], [r[key] for r in rs], "o-",
+                              label=f"{cname}, Re {re:g}")
+    for ax, key in zip(axes, ("u", "v")):
+        ax.set(xlabel="wall time [s] (2 CPU cores)", ylabel=f"{key} RMS vs converged",
+               title=f"{key} on the centreline")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name).strip("_").lower()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--one", nargs=2, metavar=("SETTINGS_JSON", "OUT"))
+    a = ap.parse_args(argv)
+    print(json.dumps(run_one(json.loads(a.one[0]), a.one[1])))
+
+
+if __name__ == "__main__":
+    main()
