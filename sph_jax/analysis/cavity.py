@@ -39,13 +39,22 @@ def centrelines(scene, states, params, y_points, x_points, *, length=1.0,
     xp = np.asarray(x_points) * length
     pu = np.stack([np.full_like(yp, 0.5 * length), yp], 1)
     pv = np.stack([xp, np.full_like(xp, 0.5 * length)], 1)
-    f = sampler(scene, order, extended)
-    pts = jnp.asarray(np.concatenate([pu, pv]))
-    acc = np.zeros((len(pts), 2))
-    for s in states:
-        acc += np.asarray(f(s, params, pts))
-    acc /= len(states)
+    acc = _sample_mean(scene, states, params, np.concatenate([pu, pv]), order, extended)
     return acc[: len(yp), 0], acc[len(yp):, 1]
+
+
+def _sample_mean(scene, states, params, pts, order, extended, block=512):
+    """Frame-averaged ``sample_velocity`` at ``pts`` ``(M, dim)``, the points padded to a
+    multiple of ``block`` so that profiles, stations and quadrature points share one
+    compilation per scene."""
+    m = len(pts)
+    pad = np.concatenate([pts, np.repeat(pts[-1:], -m % block, axis=0)]) if m else pts
+    f = sampler(scene, order, extended)
+    q = jnp.asarray(pad.astype(np.asarray(states[0].x).dtype))
+    acc = np.zeros((len(pad), pts.shape[1] if pts.ndim == 2 else scene.dim))
+    for s in states:
+        acc += np.asarray(f(s, params, q))
+    return acc[:m] / len(states)
 
 
 def strip_profile(scene, states, params, positions, *, component, dx, width=1.0, degree=8,
@@ -154,9 +163,8 @@ def psi_at(scene, states, params, point, *, order=SAMPLING_ORDER, n_quad=48, ext
     xq, wq = np.polynomial.legendre.leggauss(n_quad)
     y0 = float(scene.fluid_lo[1]) if scene.fluid_lo is not None else 0.0  # the bottom wall
     yq = y0 + 0.5 * (point[1] - y0) * (xq + 1.0)
-    pts = np.stack([np.full_like(yq, point[0]), yq], 1).astype(np.asarray(states[0].x).dtype)
-    f = sampler(scene, order, extended)
-    u = np.mean([np.asarray(f(s, params, jnp.asarray(pts)))[:, 0] for s in states], axis=0)
+    pts = np.stack([np.full_like(yq, point[0]), yq], 1)
+    u = _sample_mean(scene, states, params, pts, order, extended)[:, 0]
     return float(0.5 * (point[1] - y0) * np.sum(wq * u))
 
 
