@@ -34,7 +34,7 @@ def test_solver_stokes_flow_symmetric_second_order():
 def test_solver_at_re100_converges_towards_the_table():
     """n = 32, 64 at Re = 100 (continuation), extrapolated: within 1e-3 of the shipped
     table's psi_min and centre (which came from grids up to 4x finer)."""
-    res = fd._continuation((100.0,))
+    res = fd.continuation((100.0,))
     vort = [fd.primary_vortex(fd.solve_cavity(n, res)[100.0][0]) for n in (32, 64)]
     ext = [b + (b - a) / 3 for a, b in zip(*vort)]
     ref = refs.converged(100)["vortex"]

@@ -19,8 +19,10 @@ N = 40
 
 
 def _members(nx=10):
-    scene, state, _ = cavity.setup(re=100.0, nx=nx)
-    return scene, state, [cavity.setup(re=re, nx=nx)[2] for re in RES]
+    # h = dx: the capacities and end times of these mechanism tests were sized for it (the
+    # modern default is 1.2 dx since issue 16)
+    scene, state, _ = cavity.setup(re=100.0, nx=nx, h_factor=1.0)
+    return scene, state, [cavity.setup(re=re, nx=nx, h_factor=1.0)[2] for re in RES]
 
 
 @pytest.mark.parametrize("mode, tol", [("map", 0.0), ("vmap", 1e-10)])

@@ -31,7 +31,8 @@ NX = 12
 
 
 def _perturbed_cavity(seed=0, **scene_options):
-    scene, state, params = cavity.setup(re=100.0, nx=NX, **scene_options)
+    # h = dx, for which these mechanism tests' h_max and capacities were chosen
+    scene, state, params = cavity.setup(re=100.0, nx=NX, h_factor=1.0, **scene_options)
     rng = np.random.default_rng(seed)
     dx = 1.0 / NX
     x = np.asarray(state.x).copy()
@@ -165,7 +166,7 @@ def test_wall_repulsion_keeps_the_fluid_out_of_the_walls():
     where without it the fluid sinks to 0.17 dx."""
     lowest = {}
     for on in (False, True):
-        scene, state, params = cavity.setup(re=100.0, nx=NX, wall_model="none",
+        scene, state, params = cavity.setup(re=100.0, nx=NX, wall_model="none", h_factor=1.0,
                                             wall_repulsion=on, body_force=True)
         params = eqx.tree_at(
             lambda p: (p.body_force, p.lid_velocity, p.repulsion_strength, p.repulsion_radius),

@@ -33,8 +33,8 @@ import scipy.optimize as so
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
-__all__ = ["solve_cavity", "centreline_u", "centreline_v", "primary_vortex", "richardson",
-           "converged_table", "REFERENCE_RES", "STATIONS"]
+__all__ = ["solve_cavity", "continuation", "centreline_u", "centreline_v", "primary_vortex",
+           "richardson", "converged_table", "REFERENCE_RES", "STATIONS"]
 
 REFERENCE_RES = (0.0, 1.0, 10.0, 100.0, 400.0, 1000.0)
 # Stations of the shipped table: every 1/64 (common nodes of all grids from 64 up) plus
@@ -210,7 +210,7 @@ def converged_table(grids=(128, 256, 512), res=REFERENCE_RES, verbose=True):
     per_grid, guess = {}, None
     for n in grids:
         t0 = time.perf_counter()
-        seq = _continuation(res) if guess is None else [float(r) for r in res]
+        seq = continuation(res) if guess is None else [float(r) for r in res]
         per_grid[n] = guess = solve_cavity(n, seq, guess=guess, verbose=verbose)
         if verbose:
             print(f"grid {n}: {time.perf_counter() - t0:.1f} s", flush=True)
@@ -232,7 +232,7 @@ def converged_table(grids=(128, 256, 512), res=REFERENCE_RES, verbose=True):
     return rows
 
 
-def _continuation(res):
+def continuation(res):
     """The Re sequence actually solved: ``res`` with steps of at most x2 (from Re = 10)."""
     seq = [0.0]
     for re in sorted(float(r) for r in res):

@@ -104,7 +104,7 @@ def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: i
     from ..analysis.references import GHIA_STATIONS_U, GHIA_STATIONS_V
     from ..cases import cavity
 
-    psi, _ = fd.solve_cavity(n_fd, fd._continuation((re,)))[float(re)]
+    psi, _ = fd.solve_cavity(n_fd, fd.continuation((re,)))[float(re)]
     g = np.linspace(0.0, 1.0, n_fd + 1)
     field = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
     scene, state, params = cavity.setup(re=re, nx=nx, **options)
