@@ -123,11 +123,8 @@ def mirror_wall_velocity_pair(xij, x_j, v_i, v_wall_j, lo, hi, walled, *, d_min)
         (a fluid particle grazing the surface would make the ratio unbounded).
     Returns ``(T, K, dim)``.
     """
-    q = jnp.where(jnp.asarray(walled), jnp.clip(x_j, lo, hi), x_j)
-    delta = q - x_j
-    d_j = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
-    safe = jnp.where(d_j > 0, d_j, 1.0)
-    d_i = jnp.sum(xij * delta, axis=-1) / safe - d_j  # (x_i - q_j) . n_j
+    normal, d_j = wall_surface(x_j, lo, hi, walled)
+    d_i = jnp.sum(xij * normal, axis=-1) - d_j  # (x_i - q_j) . n_j
     ratio = jnp.where(d_j > 0, d_j / jnp.maximum(d_i, d_min), 0.0)
     return v_wall_j + ratio[..., None] * (v_wall_j - v_i[:, None, :])
 
