@@ -190,6 +190,15 @@ def _stress(a) -> int:
     return 0 if s["defaults_stable"] else 1
 
 
+def _case(text: str) -> tuple[float, int]:
+    """``RE:NX`` of ``--cases`` as (re, nx)."""
+    try:
+        re, nx = text.split(":")
+        return float(re), int(nx)
+    except ValueError:
+        raise ValueError(f"--cases takes RE:NX pairs such as 100:50, got {text!r}") from None
+
+
 def _accuracy(a) -> int:
     from .studies import accuracy
 
@@ -197,8 +206,7 @@ def _accuracy(a) -> int:
         accuracy.budget(a.out, variants=a.variants)
         print(f"wrote {a.out}/budget.json and budget.md")
     elif a.study == "convergence":
-        cases = None if a.cases is None else [(float(re), int(nx)) for re, nx in
-                                               (c.split(":") for c in a.cases)]
+        cases = None if a.cases is None else [_case(c) for c in a.cases]
         accuracy.convergence(a.out, configs=a.configs, **({"cases": cases} if cases else {}))
         print(f"wrote {a.out}/convergence.json, convergence.md and error_vs_time.png")
     else:
