@@ -150,6 +150,7 @@ def test_sort_by_cell_changes_order_not_physics():
     np.testing.assert_allclose(np.asarray(srt.rho[:nf])[m], ref.rho[:nf], rtol=1e-10)
 
 
+@pytest.mark.slow  # 86 s; the default suite's check is test_sort_by_cell_changes_order_not_physics
 def test_sort_by_cell_in_a_vmapped_sweep_and_under_grad():
     from sph_jax.engine.batch import stack_params, sweep
 
@@ -172,3 +173,34 @@ def test_sort_by_cell_in_a_vmapped_sweep_and_under_grad():
     g_srt = jax.grad(energy)(params.c0, s_on)
     assert np.isfinite(float(g_ref)) and abs(float(g_ref)) > 0
     np.testing.assert_allclose(float(g_srt), float(g_ref), rtol=1e-6)
+
+
+@pytest.mark.parametrize("dim,periodic,wall_model", [(2, False, "none"), (2, True, "none"),
+                                                     (3, True, "none"), (2, False, "virtual")])
+def test_cell_counts_equal_brute_force(dim, periodic, wall_model):
+    """The host-side sizing by cell list counts exactly the pairs of the all-pairs search."""
+    rng = np.random.default_rng(3 + dim)
+    n = 500
+    x = rng.uniform(-0.02, 1.02, (n, dim))  # some outside the box: clamped to edge cells
+    scene = _scene(dim, periodic, n_fluid=n - 80, n_wall=80).replace(wall_model=wall_model)
+    if periodic:
+        x = np.mod(x, 1.0)
+    cap, counts, _ = nbl.cell_counts(scene, x, block=97)  # several row blocks
+    np.testing.assert_array_equal(counts, nbl.brute_force_counts(scene, x))
+    flat = np.ravel_multi_index(nbl._host_cells(scene, x).T, scene.grid_shape)
+    assert cap == np.bincount(flat).max()
+
+
+def test_allocate_work_is_linear_in_n():
+    """Sizing a cavity 16x larger costs the same work per particle (no all-pairs count)."""
+    from sph_jax.cases import cavity
+
+    per_particle = []
+    for nx in (20, 80):
+        scene, state, _ = cavity.setup(re=100.0, nx=nx)
+        _, counts, work = nbl.cell_counts(scene, np.asarray(state.x))
+        per_particle.append(work / scene.n)
+        assert counts.max() + 2 <= scene.neighbour_capacity
+    assert per_particle[1] <= 1.5 * per_particle[0], per_particle
+    # the all-pairs count would have cost N per particle: far more at nx = 80
+    assert per_particle[1] < 0.05 * scene.n

@@ -3,6 +3,7 @@
 Design after jax-md's ``partition.py``:
 
 * ``allocate(scene, x)`` runs on the host, counts the real occupancy with numpy
+  by cell list (``cell_counts``: linear in N; the all-pairs count is for tests)
   and returns a ``Scene`` whose ``cell_capacity`` / ``neighbour_capacity`` hold it
   with a safety factor. Capacities are static: a new capacity recompiles.
 * ``build(scene, x)`` is jittable and returns a ``NeighbourList`` with fixed shapes.
@@ -68,7 +69,8 @@ from .core import Scene, Status
 
 __all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "build_sorted",
            "needs_rebuild",
-           "cell_order", "permute_rows", "brute_force_pairs", "displacement"]
+           "cell_order", "permute_rows", "cell_counts", "brute_force_counts",
+           "brute_force_pairs", "displacement"]
 
 
 class NeighbourList(eqx.Module):
@@ -241,7 +243,7 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
              neighbour_multiplier: float = 1.1, neighbour_extra: int = 2) -> Scene:
     """Host-side: size ``cell_capacity`` and ``neighbour_capacity`` for positions ``x``.
 
-    Counts the actual maximum occupancy with numpy and returns
+    Counts the actual maximum occupancy with numpy (``cell_counts``, linear in N) and returns
     ``scene.replace(cell_capacity=..., neighbour_capacity=...)`` holding
     ``ceil(occupancy * multiplier) + extra``. Not jittable. The neighbour
     margin is small on purpose: every slot costs pair arithmetic each step,
@@ -250,17 +252,68 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape != (scene.n, scene.dim):
         raise ValueError(f"x must have shape {(scene.n, scene.dim)}, got x.shape={x.shape}")
-    shape = np.asarray(scene.grid_shape, np.int32)
-    width = np.subtract(scene.box_hi, scene.box_lo) / shape
-    c = np.floor((x - np.asarray(scene.box_lo)) / width).astype(np.int64)
-    c = np.where(scene.periodic, np.mod(c, shape), np.clip(c, 0, shape - 1))
-    flat = np.ravel_multi_index(c.T, tuple(shape))
-    cell_occ = int(np.bincount(flat, minlength=int(np.prod(shape))).max())
-    nb = int(brute_force_counts(scene, x).max())
+    cell_occ, counts, _ = cell_counts(scene, x)
     return scene.replace(
         cell_capacity=int(math.ceil(cell_occ * capacity_multiplier)) + extra,
-        neighbour_capacity=max(1, int(math.ceil(nb * neighbour_multiplier)) + neighbour_extra),
+        neighbour_capacity=max(1, int(math.ceil(int(counts.max()) * neighbour_multiplier))
+                               + neighbour_extra),
     )
+
+
+def _host_cells(scene: Scene, x: np.ndarray) -> np.ndarray:
+    """``(N, dim)`` int64 cell coordinates, as ``_cell_coords`` (wrap periodic, clamp walled)."""
+    shape = np.asarray(scene.grid_shape, np.int64)
+    width = np.subtract(scene.box_hi, scene.box_lo) / shape
+    c = np.floor((x - np.asarray(scene.box_lo)) / width).astype(np.int64)
+    return np.where(scene.periodic, np.mod(c, shape), np.clip(c, 0, shape - 1))
+
+
+def cell_counts(scene: Scene, x, *, block: int = 8192):
+    """Host-side occupancy by cell list: linear in N (the grid's own candidate search).
+
+    Returns ``(max_cell_occupancy, counts, work)``: ``counts`` ``(N,)`` int the interacting
+    neighbours of each particle (the pairs ``build`` keeps: within ``scene.cutoff``, no self,
+    no wall-wall pairs except for virtual walls; equal to ``brute_force_counts``), and
+    ``work`` the number of candidate distances evaluated, ``N x 3^dim x`` the fullest cell's
+    occupancy: what a test checks to see that the cost per particle does not grow with N.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n, dim = x.shape
+    shape = np.asarray(scene.grid_shape, np.int64)
+    c = _host_cells(scene, x)
+    flat = np.ravel_multi_index(c.T, tuple(shape))
+    occ = np.bincount(flat, minlength=int(np.prod(shape)))
+    cap = int(occ.max())
+    # (n_cells, cap) table of each cell's particles, -1 in empty slots
+    order = np.argsort(flat, kind="stable")
+    start = np.concatenate([[0], np.cumsum(occ)[:-1]])
+    rank = np.arange(n) - start[flat[order]]
+    table = np.full((len(occ), cap), -1, np.int64)
+    table[flat[order], rank] = order
+    offsets = np.array(list(itertools.product((-1, 0, 1), repeat=dim)), np.int64)
+    length = np.subtract(scene.box_hi, scene.box_lo)
+    wall = np.arange(n) >= scene.n_fluid
+    counts = np.zeros(n, np.int64)
+    work = 0
+    for s in range(0, n, block):
+        rows = np.arange(s, min(s + block, n))
+        nc = c[rows, None, :] + offsets[None]  # (B, 3^d, d)
+        valid = np.all(np.asarray(scene.periodic) | ((nc >= 0) & (nc < shape)), axis=-1)
+        nc = np.where(scene.periodic, np.mod(nc, shape), np.clip(nc, 0, shape - 1))
+        cand = table[np.ravel_multi_index(np.moveaxis(nc, -1, 0), tuple(shape))]
+        cand = np.where(valid[..., None], cand, -1).reshape(len(rows), -1)  # (B, 3^d cap)
+        work += cand.size
+        r2 = np.zeros(cand.shape)
+        for ax in range(dim):  # per axis: no (B, 3^d cap, dim) temporaries
+            d = x[rows, None, ax] - x[np.maximum(cand, 0), ax]
+            if scene.periodic[ax]:
+                d -= length[ax] * np.round(d / length[ax])
+            r2 += d * d
+        ok = (cand >= 0) & (cand != rows[:, None]) & (r2 < scene.cutoff**2)
+        if not scene.wall_wall_pairs:
+            ok &= ~(wall[rows][:, None] & wall[np.maximum(cand, 0)])
+        counts[rows] = ok.sum(1)
+    return cap, counts, work
 
 
 def _brute_force_mask(scene: Scene, x, rows) -> np.ndarray:
