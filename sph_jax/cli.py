@@ -169,10 +169,17 @@ def _report(a) -> int:
 
 
 def _bench(a) -> int:
-    from .studies.bench import bench
+    from .studies import bench, scaling
 
-    bench(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), quick=a.quick, pysph=a.pysph,
-          pysph_nx=a.pysph_nx)
+    if a.nx is not None and min(a.nx) < 4:
+        raise SystemExit(f"sph-jax bench: --nx must be >= 4, got --nx={min(a.nx)}")
+    if a.scaling:
+        scaling.scaling(a.out, nxs=tuple(a.nx or scaling.NXS), dtypes=tuple(a.dtype),
+                        quick=a.quick)
+        print(f"wrote {a.out}/scaling.json")
+        return 0
+    bench.bench(a.out, nxs=tuple(a.nx or bench.NXS), dtypes=tuple(a.dtype), quick=a.quick,
+                pysph=a.pysph, pysph_nx=a.pysph_nx)
     print(f"wrote {a.out}/bench.json and {a.out}/pareto.png")
     return 0
 
@@ -242,13 +249,18 @@ def parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="time against error at Re = 100 over resolutions, float32 "
                        "and float64: bench.json, pareto.png")
     b.add_argument("--out", default="bench_out")
-    b.add_argument("--nx", type=int, nargs="+", default=[20, 30, 40, 50, 60, 80])
+    b.add_argument("--nx", type=int, nargs="+", default=None,
+                   help="resolutions (default 20 30 40 50 60 80; with --scaling 50 100 200 400)")
     b.add_argument("--dtype", nargs="+", default=["float32", "float64"],
                    choices=["float32", "float64"])
-    b.add_argument("--quick", action="store_true", help="nx 12 and 16, float32, 3 L/U (CI)")
+    b.add_argument("--quick", action="store_true",
+                   help="nx 12 and 16, float32, 3 L/U (CI); with --scaling nx 12 and 24, 20 steps")
     b.add_argument("--pysph", default=None,
                    help="path of a pysph executable: time PySPH's cavity example beside ours")
     b.add_argument("--pysph-nx", type=int, default=50)
+    b.add_argument("--scaling", action="store_true",
+                   help="cost per particle-step, memory, set-up and compile time against N "
+                        "(studies.scaling): scaling.json")
     r = sub.add_parser("report", help="the thesis's validation chapter: 9 Re x 2 schemes, "
                        "vortex tables, centreline figures, deviation tables (report.md)")
     r.add_argument("--out", default="report_out")

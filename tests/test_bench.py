@@ -46,3 +46,17 @@ def test_a_failed_pysph_run_raises(tmp_path):
 
     with pytest.raises(RuntimeError, match="failed"):
         pysph_cavity(_fake_pysph(tmp_path, rc=1), str(tmp_path / "o"))
+
+
+def test_scaling_row_counts_what_it_times(tmp_path):
+    """One scaling row in a child process: its counts are the scene's, its rates consistent."""
+    from sph_jax.studies import scaling
+
+    (row,) = scaling.scaling(tmp_path, nxs=(8,), dtypes=("float32",), n_steps=5,
+                             log=lambda s: None)
+    assert row["n_particles"] == 8 * 8 + 4 * 4 * (8 + 4)  # 8 x 8 fluid, 4 wall layers
+    assert row["particle_steps_per_s"] == pytest.approx(row["steps_per_s"] * row["n_particles"])
+    assert row["setup_s"] > 0 and row["compile_s"] > 0 and row["peak_rss_mb"] > 50
+    assert (tmp_path / "scaling.json").exists()
+    with pytest.raises(RuntimeError, match="nx = 3 float32 failed"):
+        scaling.scaling(tmp_path, nxs=(3,), dtypes=("float32",), n_steps=5, log=lambda s: None)

@@ -1,0 +1,122 @@
+"""Scaling: cost per particle-step, memory, set-up and compile time against N.
+
+Run by ``sph-jax bench --scaling`` (or ``python -m sph_jax.studies.scaling``).
+
+``scaling(out_dir)`` sets up the cavity (Re = 100, the modern scheme's defaults) at each
+``nx`` and dtype in a fresh process, so that each row has its own peak memory and compile
+time, and writes ``scaling.json``. Per row:
+
+- ``setup_s``: ``cases.cavity.setup`` (lattice, walls, neighbour sizing by cell list,
+  ``neighbours.cell_counts``, linear in N).
+- ``compile_s``: the first ``simulate`` call of ``n_steps`` steps from rest, less the same
+  call's time once compiled (the first call's run time is not compilation).
+- ``steps_per_s`` and ``particle_steps_per_s`` (fluid and wall particles counted): the best
+  of two compiled calls of ``n_steps`` steps after the spin-up call, neighbour rebuilds
+  included.
+- ``peak_rss_mb``: the process's peak resident memory (``ru_maxrss``).
+
+Pure timing: the flow is the cavity's first ``3 x n_steps`` steps, not a steady state (the
+main job's time to steady state is the benchmark's, ``studies.bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import resource
+import subprocess
+import sys
+import time
+
+__all__ = ["scaling", "NXS", "QUICK"]
+
+NXS = (50, 100, 200, 400)
+QUICK = {"nxs": (12, 24), "dtypes": ("float32",), "n_steps": 20}
+
+
+def _one(nx: int, dtype: str, n_steps: int) -> dict:
+    """Child process: one row; returns it (printed as JSON on the last line by ``main``)."""
+    import jax
+
+    from ..cases import cavity
+    from ..engine.core import describe_status
+    from ..engine.rollouts import simulate
+    from ..jobs.base import build_in
+
+    t0 = time.perf_counter()
+    scene, state, params = build_in(dtype, cavity.setup, re=100.0, nx=nx)
+    setup_s = time.perf_counter() - t0
+
+    def timed(st):
+        t = time.perf_counter()
+        out, _ = simulate(scene, st, params, n_steps)
+        jax.block_until_ready(out)
+        return out, time.perf_counter() - t
+
+    state, first = timed(state)  # compiles
+    state, t1 = timed(state)
+    state, t2 = timed(state)
+    if int(state.status):  # a frozen (failed) state would time a different computation
+        raise RuntimeError(f"nx = {nx}: the timed run failed at step {int(state.fail_step)}: "
+                           f"{describe_status(int(state.status))}")
+    best = min(t1, t2)
+    return {"nx": nx, "dtype": dtype, "n_particles": scene.n, "n_fluid": scene.n_fluid,
+            "n_steps": n_steps, "setup_s": setup_s, "compile_s": max(first - best, 0.0),
+            "steps_per_s": n_steps / best, "particle_steps_per_s": n_steps * scene.n / best,
+            "neighbour_capacity": scene.neighbour_capacity,
+            "cell_capacity": scene.cell_capacity,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "device": str(jax.devices()[0])}
+
+
+def scaling(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), n_steps: int = 100,
+            quick: bool = False, log=print) -> list[dict]:
+    """Run every (nx, dtype) in a fresh process; write ``scaling.json`` (kept row by row)."""
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if quick:
+        nxs, dtypes, n_steps = QUICK["nxs"], QUICK["dtypes"], QUICK["n_steps"]
+    rows = []
+    for dtype in dtypes:
+        for nx in nxs:
+            cmd = [sys.executable, "-m", "sph_jax.studies.scaling", "--one", str(nx), dtype,
+                   str(n_steps)]
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            if p.returncode != 0:
+                raise RuntimeError(f"scaling: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
+            row = json.loads(p.stdout.strip().splitlines()[-1])
+            rows.append(row)
+            log(f"nx = {nx:3d} {dtype}: N = {row['n_particles']:6d}, setup {row['setup_s']:5.1f} s,"
+                f" compile {row['compile_s']:5.1f} s, {row['steps_per_s']:7.1f} steps/s "
+                f"({row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s), peak "
+                f"{row['peak_rss_mb']:.0f} MB")
+            (out / "scaling.json").write_text(json.dumps(rows, indent=1))
+    return rows
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--one":
+        nx, dtype, n_steps = int(argv[1]), argv[2], int(argv[3])
+        print(json.dumps(_one(nx, dtype, n_steps)))
+        return 0
+    ap = argparse.ArgumentParser(prog="sph-jax bench --scaling",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="bench_out")
+    ap.add_argument("--nx", type=int, nargs="+", default=list(NXS))
+    ap.add_argument("--dtype", nargs="+", default=["float32", "float64"],
+                    choices=["float32", "float64"])
+    ap.add_argument("--steps", type=int, default=100, help="steps per timed call")
+    ap.add_argument("--quick", action="store_true", help="nx 12 and 24, float32, 20 steps (CI)")
+    a = ap.parse_args(argv)
+    if a.steps < 1:
+        ap.error(f"--steps must be >= 1, got --steps={a.steps}")
+    if min(a.nx) < 4:
+        ap.error(f"--nx must be >= 4, got --nx={min(a.nx)}")
+    scaling(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), n_steps=a.steps, quick=a.quick)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
