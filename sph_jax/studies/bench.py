@@ -1,7 +1,7 @@
 """Benchmark: time against error for the cavity at Re = 100 (``sph-jax bench``).
 
 ``bench(out_dir)`` runs the main job (``jobs.cavity``: steady state, then
-the profiles averaged over the last 5 L/U against Ghia et al. 1982) for every
+the profiles averaged over its window, against the converged solution) for every
 resolution and dtype, each in its own process, so that each configuration has
 its own peak memory (``ru_maxrss``) and compile time. It writes ``bench.json``
 and ``pareto.png``: the centreline error against the time to solution, with
@@ -13,7 +13,9 @@ Per row:
 - ``time_to_solution_s``: the whole run to steady state, analysis included.
 - ``t_steady``: the time in L/U at which the steady test passed.
 - ``peak_rss_mb``.
-- the errors: u and v RMS and max, and the vortex-centre distance to Ghia's.
+- the errors against the converged reference (``analysis.converged``): u and v RMS and max
+  at Ghia's stations, the vortex-centre distance, psi_min's relative error; Ghia's u and v
+  RMS and vortex-centre distance beside (``ghia_*``).
 
 With ``pysph=PATH`` (a ``pysph`` executable) the same file also holds PySPH's cavity
 example at ``pysph_nx`` in each of its configurations (``studies.bench_pysph``), rows with
@@ -36,6 +38,8 @@ from .bench_pysph import pysph_bench
 __all__ = ["bench", "plot_pareto", "NXS", "QUICK"]
 
 NXS = (20, 30, 40, 50, 60, 80)
+# error keys of a row, each against the converged reference (``errors["converged_" + key]``)
+ERRORS = ("u_rms", "u_max", "v_rms", "v_max", "vortex_distance", "psi_min_rel")
 QUICK = {"nxs": (12, 16), "dtypes": ("float32",), "t_end": 3.0, "t_min": 1.0}
 
 
@@ -54,8 +58,10 @@ def _one(nx: int, dtype: str, out: str, t_end, t_min) -> dict:
             "time_to_solution_s": wall, "t_steady": s["t_end"], "steady": s["steady"],
             "failed": s["failed"],
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "u_rms": e["ghia_u_rms"], "u_max": e["ghia_u_max"], "v_rms": e["ghia_v_rms"],
-            "v_max": e["ghia_v_max"], "vortex_distance": e["vortex_distance"],
+            # against the converged reference first (analysis.converged), Ghia's beside
+            **{k: e[f"converged_{k}"] for k in ERRORS},
+            "ghia_u_rms": e["ghia_u_rms"], "ghia_v_rms": e["ghia_v_rms"],
+            "ghia_vortex_distance": e["vortex_distance"],
             "vortex_centre": s["vortex_centre"], "psi_min": s["psi_min"]}
 
 
@@ -89,8 +95,10 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
                 f"({row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s), "
                 f"{'steady' if row['steady'] else 'not steady'} at "
                 f"t = {row['t_steady']:.1f} after {row['time_to_solution_s']:.0f} s, peak "
-                f"{row['peak_rss_mb']:.0f} MB; u RMS {row['u_rms']:.4f}, v RMS "
-                f"{row['v_rms']:.4f}, centre {row['vortex_distance']:.4f}")
+                f"{row['peak_rss_mb']:.0f} MB; against the converged solution u RMS "
+                f"{row['u_rms']:.4f}, v RMS {row['v_rms']:.4f}, centre "
+                f"{row['vortex_distance']:.4f}, psi_min {100 * row['psi_min_rel']:+.1f} % "
+                f"(Ghia u {row['ghia_u_rms']:.4f}, v {row['ghia_v_rms']:.4f})")
             (out / "bench.json").write_text(json.dumps(rows, indent=1))  # keep what is done
     if pysph:
         rows += pysph_bench(pysph, str(out / "pysph"), nx=pysph_nx, log=log)
@@ -119,7 +127,8 @@ def plot_pareto(rows, path):
             ax.annotate(f"{r['nx']}", (r["time_to_solution_s"], r["u_rms"]), fontsize=7,
                         textcoords="offset points", xytext=(3, 3))
     ax.set(xlabel="time to steady solution [s] (this machine)",
-           ylabel="centreline RMS error vs Ghia", title="cavity Re = 100: error against time")
+           ylabel="centreline RMS error vs the converged solution",
+           title="cavity Re = 100: error against time")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
