@@ -1,4 +1,20 @@
-import jax
+import atexit
+import os
+import shutil
+import tempfile
+
+# One persistent XLA compilation cache for the whole run, shared by both xdist workers and
+# by the subprocesses the tests start (CLI runs, notebook kernels): many tests compile the
+# same small cavity programs. The controller makes a fresh directory (a warm cache from an
+# earlier run would hide the suite's real time) and removes it at exit; the workers inherit
+# the variable. Set JAX_COMPILATION_CACHE_DIR yourself to keep one between runs.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="sph_jax_test_xla_cache_")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+
+import jax  # noqa: E402
 
 # float64 for finite-difference checks and tight comparisons (equinox / diffrax style)
 jax.config.update("jax_enable_x64", True)

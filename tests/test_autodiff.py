@@ -68,10 +68,8 @@ def test_frames_and_checkpoint_agree_with_plain_scan():
     np.testing.assert_allclose(a.x, b.x, atol=1e-14)
     assert frames.x.shape == (3,) + state.x.shape
     np.testing.assert_allclose(frames.x[-1], a.x)
-    ga = jax.grad(lambda p: jnp.sum(sph_jax.simulate(scene, state, p, 6)[0].v ** 2))(params)
-    gb = jax.grad(lambda p: jnp.sum(
-        sph_jax.simulate(scene, state, p, 6, checkpoint=True)[0].v ** 2))(params)
-    np.testing.assert_allclose(ga.nu, gb.nu, rtol=1e-10)
+    # the checkpointed gradients against the plain one: test_gradients's
+    # test_nested_and_step_checkpointing_give_the_plain_gradient
 
 
 def test_grad_and_vmap_of_step_and_relax():

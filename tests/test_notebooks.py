@@ -7,10 +7,21 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+# the calibration notebook compiles three reverse-mode rollouts (~250 s here): in the slow
+# suite; its optimisers are test_calibration's (the recovery of alpha among them)
+SLOW = {"calibration.ipynb"}
+# shorter runs and fewer optimiser iterations than a reader's defaults: the test checks that
+# every cell runs
+SMALL = {"calibration.ipynb": {"SPH_JAX_CAL_ITERS_A": "3", "SPH_JAX_CAL_ITERS_AB": "2",
+                               "SPH_JAX_CAL_ITERS_B": "1"},
+         "quickstart.ipynb": {"SPH_JAX_QUICKSTART_T": "1.5"}}
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path, tmp_path):
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW
+                                  else p for p in NOTEBOOKS], ids=lambda p: p.name)
+def test_notebook_executes(path, tmp_path, monkeypatch):
+    for k, v in SMALL.get(path.name, {}).items():
+        monkeypatch.setenv(k, v)  # the kernel inherits the environment
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3",
                    resources={"metadata": {"path": str(tmp_path)}}).execute()

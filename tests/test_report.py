@@ -82,10 +82,12 @@ def test_strip_profile_recovers_a_polynomial_profile():
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
-    # `sph-jax report --quick` end to end, in its own process: its ~50 compilations stay out
-    # of the test process (an XLA compile there crashed once the suite had accumulated them)
+    # `sph-jax report --quick` end to end at Re = 0 and 100 (the quick set's Re = 10 adds
+    # run time, not a code path), in its own process: its compilations stay out of the test
+    # process (an XLA compile there crashed once the suite had accumulated them)
     out = str(tmp_path_factory.mktemp("report"))
-    p = subprocess.run([sys.executable, "-m", "sph_jax.cli", "report", "--quick", "--out", out],
+    p = subprocess.run([sys.executable, "-m", "sph_jax.cli", "report", "--quick", "--re", "0",
+                        "100", "--out", out],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     return out, rp.load_report(os.path.join(out, "report.json"))
@@ -94,12 +96,12 @@ def quick_report(tmp_path_factory):
 def test_quick_report_writes_every_table_and_figure(quick_report):
     out, rep = quick_report
     md = pathlib.Path(out, "report.md").read_text()
-    assert len(regex.findall(r"\*\*Table [1-9] \(Re", md)) == 3      # vortex tables
-    assert len(regex.findall(r"\*\*Table 1\d|\*\*Table 2\d", md)) == 6  # deviation tables
-    for re in (0, 10, 100):
+    assert len(regex.findall(r"\*\*Table [1-9] \(Re", md)) == 2      # vortex tables
+    assert len(regex.findall(r"\*\*Table 1\d|\*\*Table 2\d", md)) == 4  # deviation tables
+    for re in (0, 100):
         assert os.path.exists(os.path.join(out, f"centrelines_re{re}.png"))
     assert os.path.exists(os.path.join(out, "report.json"))
-    assert len(rep["summary"]) == 9  # 3 Re x (published thesis + 2 schemes)
+    assert len(rep["summary"]) == 6  # 2 Re x (published thesis + 2 schemes)
 
 
 def test_quick_report_physics(quick_report):

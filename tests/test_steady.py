@@ -87,12 +87,25 @@ def test_the_same_case_gives_the_same_answer_through_cavity_sweep_and_report():
     single = execute(job.CavityJob(re=10.0, nx=10, dtype="float64", **short), None,
                      progress=False, **quiet)
     alone = job.sweep([10.0], nx=10, dtype="float64", progress=False, **short, **quiet)
-    pair = job.sweep([10.0, 100.0], nx=10, dtype="float64", progress=False, **short, **quiet)
     settings = {**report.run_settings(10.0, "modern", nx=10), "job": short}
     rep = report.run_case(settings)
-    centre = np.asarray(single["vortex_centre"])
     assert alone["members"][0]["vortex_centre"] == single["vortex_centre"]  # bit for bit
     assert rep["vortex_centre"] == single["vortex_centre"]
+    # up to Re = 1 the default precision is float64 (the sweep below batches by it)
+    assert [job.CavitySettings(re=r, nx=24).precision for r in (0.5, 1.0, 10.0)] == [
+        "float64", "float64", "float32"]
+
+
+@pytest.mark.slow  # ~150 s of compilations (four batches of runs)
+def test_a_sweep_batches_by_scene_and_precision_and_chunks_by_its_shortest_member():
+    from sph_jax.jobs.base import execute
+
+    quiet = dict(log=lambda *a: None)
+    short = dict(t_end=0.4, t_min=0.2)
+    single = execute(job.CavityJob(re=10.0, nx=10, dtype="float64", **short), None,
+                     progress=False, **quiet)
+    centre = np.asarray(single["vortex_centre"])
+    pair = job.sweep([10.0, 100.0], nx=10, dtype="float64", progress=False, **short, **quiet)
     # the pair's chunks are its shortest member's: the same answer to chunking round-off
     assert pair["members"][0]["n_steps"] == single["n_steps"]
     np.testing.assert_allclose(pair["members"][0]["vortex_centre"], centre, atol=1e-6)
