@@ -12,7 +12,7 @@ time, and writes ``scaling.json``. Per row:
   call's time once compiled (the first call's run time is not compilation).
 - ``steps_per_s`` and ``particle_steps_per_s`` (fluid and wall particles counted): the best
   of two compiled calls of ``n_steps`` steps after the spin-up call, neighbour rebuilds
-  included.
+  included, with a neighbour list sized 1.3x the lattice's count (``NEIGHBOUR_ROOM``).
 - ``peak_rss_mb``: the process's peak resident memory (``ru_maxrss``).
 
 Pure timing: the flow is the cavity's first ``3 x n_steps`` steps, not a steady state (the
@@ -33,13 +33,16 @@ __all__ = ["scaling", "NXS", "QUICK"]
 
 NXS = (50, 100, 200, 400)
 QUICK = {"nxs": (12, 24), "dtypes": ("float32",), "n_steps": 20}
+NEIGHBOUR_ROOM = 1.3  # neighbour_multiplier of the timed rollouts' list (see _one)
 
 
 def _one(nx: int, dtype: str, n_steps: int) -> dict:
     """Child process: one row; returns it (printed as JSON on the last line by ``main``)."""
     import jax
+    import numpy as np
 
     from ..cases import cavity
+    from ..engine import neighbours as nbl
     from ..engine.core import describe_status
     from ..engine.rollouts import simulate
     from ..jobs.base import build_in
@@ -47,6 +50,10 @@ def _one(nx: int, dtype: str, n_steps: int) -> dict:
     t0 = time.perf_counter()
     scene, state, params = build_in(dtype, cavity.setup, re=100.0, nx=nx)
     setup_s = time.perf_counter() - t0
+    # the lid's start compresses the fluid below it: the lattice's neighbour count grows by
+    # ~15 % in the first 200 steps (48 -> 55 at nx = 50). The driver reallocates on overflow;
+    # a bare rollout needs the room up front (NEIGHBOUR_ROOM, the row's neighbour_capacity)
+    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM)
 
     def timed(st):
         t = time.perf_counter()
