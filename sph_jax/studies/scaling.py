@@ -8,8 +8,8 @@ time, and writes ``scaling.json``. Per row:
 
 - ``setup_s``: ``cases.cavity.setup`` (lattice, walls, neighbour sizing by cell list,
   ``neighbours.cell_counts``, linear in N).
-- ``compile_s``: the first ``simulate`` call of ``n_steps`` steps from rest, less the same
-  call's time once compiled (the first call's run time is not compilation).
+- ``compile_s``: the first call of a 1-step ``simulate`` less its second call (the
+  first call of the timed rollout compiles the same scan body again, for its length).
 - ``steps_per_s`` and ``particle_steps_per_s`` (fluid and wall particles counted): the best
   of two compiled calls of ``n_steps`` steps after the spin-up call, neighbour rebuilds
   included, with a neighbour list sized 1.3x the lattice's count (``NEIGHBOUR_ROOM``).
@@ -55,13 +55,17 @@ def _one(nx: int, dtype: str, n_steps: int) -> dict:
     # a bare rollout needs the room up front (NEIGHBOUR_ROOM, the row's neighbour_capacity)
     scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM)
 
-    def timed(st):
+    def timed(st, steps=n_steps):
         t = time.perf_counter()
-        out, _ = simulate(scene, st, params, n_steps)
+        out, _ = simulate(scene, st, params, steps)
         jax.block_until_ready(out)
         return out, time.perf_counter() - t
 
-    state, first = timed(state)  # compiles
+    # compilation: a 1-step rollout's first call less its second (the scan's body is the
+    # program; its length only changes a constant), so a long step does not hide it
+    _, c1 = timed(state, 1)
+    _, c2 = timed(state, 1)
+    state, _ = timed(state)  # the n-step program compiles here, and the lid starts the flow
     state, t1 = timed(state)
     state, t2 = timed(state)
     if int(state.status):  # a frozen (failed) state would time a different computation
@@ -69,7 +73,7 @@ def _one(nx: int, dtype: str, n_steps: int) -> dict:
                            f"{describe_status(int(state.status))}")
     best = min(t1, t2)
     return {"nx": nx, "dtype": dtype, "n_particles": scene.n, "n_fluid": scene.n_fluid,
-            "n_steps": n_steps, "setup_s": setup_s, "compile_s": max(first - best, 0.0),
+            "n_steps": n_steps, "setup_s": setup_s, "compile_s": c1 - c2,
             "steps_per_s": n_steps / best, "particle_steps_per_s": n_steps * scene.n / best,
             "neighbour_capacity": scene.neighbour_capacity,
             "cell_capacity": scene.cell_capacity,
