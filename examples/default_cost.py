@@ -14,6 +14,7 @@ import numpy as np
 import sph_jax
 from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
+from sph_jax.studies.scaling import NEIGHBOUR_ROOM
 
 CONFIGS = {"default (h 1.2 dx, linear walls)": {},
            "h = dx, linear walls": {"h_factor": 1.0},
@@ -33,7 +34,7 @@ if __name__ == "__main__":
     for rnd in range(2):
         for name, kw in CONFIGS.items():
             scene, state, params = cavity.setup(re=100.0, nx=50, **kw)
-            scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=1.3)
+            scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM)
             st, _ = timed(scene, state, params)
             st, t1 = timed(scene, st, params)
             st, t2 = timed(scene, st, params)
