@@ -29,16 +29,16 @@ Why the thesis scheme failed in Stokes flow, and what it needs there
 centre and psi_min averaged over the job's last 0.2 L^2/nu; Stokes flow:
 (0.5, 0.765), psi_min -0.100):
 
-=========================================  ======  ================  ========
-c0 / U, repulsion D, XSPH                  t_end    centre            psi_min
-=========================================  ======  ================  ========
-10 (c0 = 10 U, old rule), D = c0^2         0.6      (0.973, 0.662)    -0.008
-100 (Morris 1997's c0^2 = nu U / (L 0.01)) 0.6      (0.983, 0.040)    -0.527
-1000 (Liu & Liu's c = 0.01 m/s), D = c0^2  2.0      (0.373, 0.803)    -0.049
-1000, D = 0.01 m^2/s^2 (Liu), dt 2.25e-5   0.6      (0.413, 0.775)    -0.066
-100, XSPH velocity filter eps = 0.3        1.0      (0.976, 0.047)    -0.229
-1000, XSPH velocity filter eps = 0.3       0.6      (0.462, 0.767)    -0.075
-=========================================  ======  ================  ========
+==========================================  ======  ================  ========
+c0 / U, repulsion D, XSPH                   t_end    centre            psi_min
+==========================================  ======  ================  ========
+10 (c0 = 10 U, old rule), D = c0^2          0.6      (0.973, 0.662)    -0.008
+100 (Morris 1997's c0^2 = nu U / (L 0.01))  0.6      (0.983, 0.040)    -0.527
+1000 (Liu & Liu's c = 0.01 m/s), D = c0^2   2.0      (0.373, 0.803)    -0.049
+1000, D = 0.01 m^2/s^2 (Liu), dt 2.25e-5    0.6      (0.413, 0.775)    -0.066
+100, XSPH velocity filter eps = 0.3         1.0      (0.976, 0.047)    -0.229
+1000, XSPH velocity filter eps = 0.3        0.6      (0.462, 0.767)    -0.075
+==========================================  ======  ================  ========
 
 Two of our choices differed from the Fortran code the thesis ran (Liu & Liu
 2003's, which the thesis used with only the lid speed changed per Re):
@@ -115,6 +115,7 @@ def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: flo
       0.23 dx inside).
     * 2 nu / h: at low Re the time step is viscous-limited (0.125 h^2 / nu);
       raising c0 until the acoustic limit 0.25 h / c0 meets it costs nothing.
+
     Nondimensional: nu / (U L) = 1 / Re, h / L = h_factor / nx.
     """
     nu, h = 1.0 / re, h_factor / nx
@@ -144,6 +145,7 @@ def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,
       does not apply: inertia cannot press fluid into the gap, whose width (1.32 dx) does
       not depend on c0 once relaxed, and the lid's coupling across it does not depend on
       Re.
+
     Nondimensional: U = 1 and nu / (U L) = 1 / Re.
     """
     re = positive("re", re)

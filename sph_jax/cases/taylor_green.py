@@ -111,6 +111,7 @@ def decay_diagnostics(scene, state, params, n_grid: int = 64):
     * ``field_max``: max |v| of the Shepard-interpolated velocity field on an
       ``n_grid^2`` grid (the maximum of the resolved flow field);
     * ``mode_amplitude``: least-squares amplitude of the Taylor-Green mode.
+
     Each equals exp(-8 pi^2 t / Re) u0 for the exact solution.
     """
     x, v = state.x, state.v

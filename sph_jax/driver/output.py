@@ -2,7 +2,7 @@
 
 ``ChunkReport``: one member's new frames, time, kinetic energy and state of the run after
 a chunk. A sink is any object with ``on_chunk(report)``: ``NullSink`` drops them,
-``RunDirectory`` writes them as they come, so that a crash or Ctrl-C keeps what was computed:
+``RunDirectory`` writes them as they come, so that a crash or Ctrl-C keeps what was computed::
 
     DIR/run.json            what reproduces the run (written before it starts, by the job)
     DIR/summary.json        rewritten after every chunk ("partial": true, "status": "running"),

@@ -136,7 +136,7 @@ class Scene:
       n_fluid, n_wall, n_moving: particle counts (fluid first in every array).
       box_lo, box_hi: corners of the domain including wall layers, ``(dim,)`` [m].
       periodic: per-axis periodicity.
-      kernel: kernel name in ``sph_jax.kernels.KERNELS``.
+      kernel: kernel name in ``sph_jax.physics.kernels.KERNELS``.
       h_max: largest smoothing length the run will see [m]; sets the grid cut-off.
       skin: Verlet skin added to the cut-off [m]; the list is rebuilt when a
         particle has moved more than ``skin / 2`` since the last build.
@@ -378,7 +378,9 @@ def _as_float(x):
 class Params(eqx.Module):
     """Traced physical and numerical parameters (all JAX array leaves).
 
-    Attributes (SI or nondimensional units, consistently):
+    SI or nondimensional units, consistently.
+
+    Attributes:
       h: smoothing length [m].
       c0: artificial speed of sound [m/s].
       nu: kinematic viscosity [m^2/s].

@@ -1,4 +1,4 @@
-"""Build-time checks of a (scene, state, params) triple: clear ``ValueError``s, not NaNs later.
+"""Build-time checks of a (scene, state, params) triple: a clear ``ValueError``, not NaNs later.
 
 ``check_params`` runs when a ``Params`` is constructed with concrete values
 (``Params.__check_init__``); ``check_inputs`` and ``check_time_step`` are

@@ -103,7 +103,7 @@ def extrapolate_wall_tensor(pairs: Pairs, fluid_mask, t_f, grad_t_f, *, floor=0.
 
 
 def mirror_wall_velocity_pair(xij, x_j, v_i, v_wall_j, lo, hi, walled, *, d_min):
-    """Per-pair mirrored wall velocity, Morris, Fox & Zhu 1997 JCP 136:214 sec. 3.3:
+    """Per-pair mirrored wall velocity, Morris, Fox & Zhu 1997 JCP 136:214 sec. 3.3::
 
         v_j = v_wall + (v_wall - v_i) d_j / d_i,
 
@@ -116,12 +116,19 @@ def mirror_wall_velocity_pair(xij, x_j, v_i, v_wall_j, lo, hi, walled, *, d_min)
 
     The surface is the nearest point q_j of the box [lo, hi] (walled axes) to the
     wall particle; its normal (q_j - x_j) / d_j (diagonal behind a corner).
+
     Args:
-      xij ``(T, K, dim)`` x_i - x_j; x_j ``(T, K, dim)``; v_i ``(T, dim)``;
-      v_wall_j ``(T, K, dim)`` prescribed wall velocities; lo, hi ``(dim,)``;
-      walled: per-axis bools (periodic axes have no wall); d_min: floor of d_i
-        (a fluid particle grazing the surface would make the ratio unbounded).
-    Returns ``(T, K, dim)``.
+      xij: ``(T, K, dim)``, x_i - x_j.
+      x_j: ``(T, K, dim)``.
+      v_i: ``(T, dim)``.
+      v_wall_j: ``(T, K, dim)``, the prescribed wall velocities.
+      lo, hi: ``(dim,)``.
+      walled: per-axis bools (periodic axes have no wall).
+      d_min: floor of d_i (a fluid particle grazing the surface would make the ratio
+        unbounded).
+
+    Returns:
+      ``(T, K, dim)``.
     """
     normal, d_j = wall_surface(x_j, lo, hi, walled)
     d_i = jnp.sum(xij * normal, axis=-1) - d_j  # (x_i - q_j) . n_j

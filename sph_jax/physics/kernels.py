@@ -8,23 +8,25 @@ for ``q >= support``. The normalisation constants ``sigma_d`` are derived so tha
 
 References (seed thesis equation numbers in brackets; every constant was
 re-derived by quadrature, not copied):
-  * Lucy quartic: Lucy 1977, AJ 82:1013 [thesis 3.37-3.38], support h.
-  * Cubic B-spline: Monaghan & Lattanzio 1985, A&A 149:135, eq. (21).
-  * Quintic spline: Morris 1996, PhD thesis (Monash), also Morris, Fox & Zhu
-    1997 JCP 136:214, eq. (4) (1-D constant 1/120; 2-D 7/(478 pi); 3-D 1/(120 pi)).
-  * Wendland C2 / C4: Wendland 1995, Adv. Comput. Math. 4:389; scaling to
-    support 2h as in Dehnen & Aly 2012, MNRAS 425:1068, Table 1.
-  * Gaussian: Gingold & Monaghan 1977, Monaghan 1992 [thesis 3.39-3.41]; truncated
-    at 3h and renormalised by the mass outside the cut-off so that the truncated
-    kernel integrates to one. The thesis's 3-D constant 1/(16 pi^1.5 h^3) is a
-    misprint for 1/(pi^1.5 h^3).
-  * Quartic spline: Morris 1994, PhD thesis (Monash) [thesis 3.44-3.45], support 2.5h.
-  * "New quartic": Liu, Liu & Lam 2003, Comput. Struct. 81:1183 [thesis 3.48-3.49],
-    support 2h. NOTE: as published it is negative for 1.696 < q < 2 (it equals
-    (2 - q)^2 (1/6 + q/6 - 5 q^2 / 32)); kept as published.
-  Thesis 3.42-3.43 (cubic) and 3.46-3.47 (quintic) are the same kernels as
-  "cubic" and "quintic" here (cubic: Liu's 2/3 - R^2 + R^3/2 form is 2/3 of the
-  Monaghan form, with 3/2 of its constant).
+
+* Lucy quartic: Lucy 1977, AJ 82:1013 [thesis 3.37-3.38], support h.
+* Cubic B-spline: Monaghan & Lattanzio 1985, A&A 149:135, eq. (21).
+* Quintic spline: Morris 1996, PhD thesis (Monash), also Morris, Fox & Zhu
+  1997 JCP 136:214, eq. (4) (1-D constant 1/120; 2-D 7/(478 pi); 3-D 1/(120 pi)).
+* Wendland C2 / C4: Wendland 1995, Adv. Comput. Math. 4:389; scaling to
+  support 2h as in Dehnen & Aly 2012, MNRAS 425:1068, Table 1.
+* Gaussian: Gingold & Monaghan 1977, Monaghan 1992 [thesis 3.39-3.41]; truncated
+  at 3h and renormalised by the mass outside the cut-off so that the truncated
+  kernel integrates to one. The thesis's 3-D constant 1/(16 pi^1.5 h^3) is a
+  misprint for 1/(pi^1.5 h^3).
+* Quartic spline: Morris 1994, PhD thesis (Monash) [thesis 3.44-3.45], support 2.5h.
+* "New quartic": Liu, Liu & Lam 2003, Comput. Struct. 81:1183 [thesis 3.48-3.49],
+  support 2h. NOTE: as published it is negative for 1.696 < q < 2 (it equals
+  (2 - q)^2 (1/6 + q/6 - 5 q^2 / 32)); kept as published.
+
+Thesis 3.42-3.43 (cubic) and 3.46-3.47 (quintic) are the same kernels as
+"cubic" and "quintic" here (cubic: Liu's 2/3 - R^2 + R^3/2 form is 2/3 of the
+Monaghan form, with 3/2 of its constant).
 """
 
 from __future__ import annotations

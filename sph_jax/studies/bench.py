@@ -8,6 +8,7 @@ and ``pareto.png``: the centreline error against the time to solution, with
 one point per resolution and dtype.
 
 Per row:
+
 - ``compile_s``: the first chunk's wall time, compilation included.
 - ``steps_per_s`` and ``particle_steps_per_s``: after compilation.
 - ``time_to_solution_s``: the whole run to steady state, analysis included.
