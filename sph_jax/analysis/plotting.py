@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import references  # noqa: E402
+
 __all__ = ["plot_centrelines", "plot_flow", "plot_kinetic_energy", "plot_sweep_centrelines",
            "plot_decay", "plot_profile", "finish"]
 
@@ -18,6 +20,10 @@ def plot_centrelines(path, analysis, *, re, label="sph_jax"):
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
     ax[0].plot(f["u"], f["s"], "k-", label=label)
     ax[1].plot(f["s"], f["v"], "k-", label=label)
+    if references.converged_res(re) is not None:  # the truth first, the published tables beside
+        c = references.converged(re, stations="all")
+        ax[0].plot(c["u"][1], c["u"][0], "--", color="0.5", lw=1, label="converged solution")
+        ax[1].plot(c["v"][0], c["v"][1], "--", color="0.5", lw=1, label="converged solution")
     markers = {"ghia": ("o", "Ghia et al. 1982"), "botella": ("s", "Botella & Peyret 1998")}
     for name, (mk, lab) in markers.items():
         if name in analysis:

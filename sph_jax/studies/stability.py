@@ -198,6 +198,7 @@ def plot_stability(rows, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     axes = [("c0", "c0_used", "c0 / U", True), ("cfl", "cfl", "dt / stable dt", False),
             ("re", "re", "Re", True), ("nx", "nx", "nx", False),
@@ -222,6 +223,8 @@ def plot_stability(rows, path):
                       c="tab:green" if r["stable"] else "tab:red")
     ax[5].set(xscale="log", xlabel="c0 / U", ylabel="dt / stable dt",
               title="cavity float32: c0 x CFL")
+    for a in ax:  # a log axis spanning less than a decade labels its minor ticks: overlapping
+        a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
