@@ -141,12 +141,21 @@ def _poiseuille(a) -> int:
 
 
 def _sweep(a) -> int:
+    from .driver import distributed
+
+    if a.distributed or a.processes is not None:
+        distributed.initialize(a.coordinator, a.processes, a.process_id,
+                               heartbeat_timeout_s=a.heartbeat_timeout)
     from .jobs import cavity
 
     options = {} if a.c0_factor is None else {"c0_factor": a.c0_factor}
-    c = cavity.sweep(tuple(a.re), nx=a.nx, out=a.out, scheme=a.scheme,
-                     dtype="float64" if a.x64 else None, t_end=a.t_end, t_min=a.t_min,
-                     mode=a.mode, force=a.force, progress=not a.no_progress, **options)
+    try:
+        c = cavity.sweep(tuple(a.re), nx=a.nx, out=a.out, scheme=a.scheme,
+                         dtype="float64" if a.x64 else None, t_end=a.t_end, t_min=a.t_min,
+                         mode=a.mode, force=a.force, progress=not a.no_progress, **options)
+    except distributed.ProcessLost as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     statuses = [m.get("status") for m in c["members"]]
     return 130 if c["interrupted"] else (1 if any(s == "failed" for s in statuses) else 0)
 
@@ -240,6 +249,16 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--t-min", type=float, default=None, help="in units of T (default: rule)")
     w.add_argument("--c0-factor", type=float, default=None, help="c0 / U (default: the rule)")
     w.add_argument("--x64", action="store_true", help="run in float64")
+    w.add_argument("--distributed", action="store_true",
+                   help="one of several processes (jax.distributed), set up from a cluster "
+                        "launcher's environment (SLURM, Open MPI) or JAX_COORDINATOR_ADDRESS, "
+                        "JAX_NUM_PROCESSES, JAX_PROCESS_ID; each runs its share of the members")
+    w.add_argument("--processes", type=int, default=None,
+                   help="number of processes (implies --distributed)")
+    w.add_argument("--process-id", type=int, default=None, help="this process's index")
+    w.add_argument("--coordinator", default=None, help="HOST:PORT of process 0")
+    w.add_argument("--heartbeat-timeout", type=int, default=100,
+                   help="seconds before a silent process counts as lost (default 100)")
     _run_options(w)
     st = sub.add_parser("stress", help="stability map: cavity and Taylor-Green over c0, CFL, Re, "
                         "resolution, initial disorder, float32/float64")

@@ -85,6 +85,12 @@ def write_json(path, obj):
         json.dump(obj, fh, indent=2, default=_default)
 
 
+def jsonable(obj):
+    """``obj`` with numpy scalars and arrays as Python numbers and lists (what ``write_json``
+    writes), e.g. to send it to other processes."""
+    return json.loads(json.dumps(obj, default=_default))
+
+
 def _default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()

@@ -202,7 +202,7 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
     one ``SteadyTest`` or a list of them (per member: a low-Re member settles on its own,
     much shorter, time scale); ``monitor(k, states)``: member ``k``'s watched profile.
     ``state`` is one start shared by all members or a batch of them. The batch
-    axis is sharded over ``devices`` (default: all visible devices) and padded
+    axis is sharded over ``devices`` (default: this process's devices) and padded
     with inactive copies to a multiple of the device count. ``mode``: as in
     ``engine.batch.sweep``. Finished members are masked, not removed. ``sink``
     gets one report per member and chunk (``ChunkReport.member``).
@@ -215,7 +215,8 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
         sk = state if shared else jax.tree_util.tree_map(lambda a: a[k], state)
         check_inputs(scene, sk, pk, capacity=k == 0 or not shared)
         check_time_step(scene, pk, _u_max(sk, pk))
-    devices = list(jax.devices() if devices is None else devices)
+    # this process's devices: over several processes each runs its own members (distributed.py)
+    devices = list(jax.local_devices() if devices is None else devices)
     n_dev = len(devices)
     pad = (-b) % n_dev
     idx = np.concatenate([np.arange(b), np.full(pad, b - 1)]).astype(int)

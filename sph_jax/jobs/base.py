@@ -217,7 +217,7 @@ def record(job: Job, scene: Scene, state, params: Params, plan: Plan) -> dict:
             "plan": plan.in_units(), "outputs": list(job.outputs),
             "package": {"sph_jax": version("sph_jax"), **_git_commit()},
             "jax": {"jax": version("jax"), "jaxlib": version("jaxlib"),
-                    "backend": jax.default_backend(), "device": str(jax.devices()[0]),
+                    "backend": jax.default_backend(), "device": str(jax.local_devices()[0]),
                     "x64": bool(jax.config.jax_enable_x64),
                     "xla_flags": os.environ.get("XLA_FLAGS", "")},
             "python": platform.python_version(), "platform": platform.platform(),

@@ -72,6 +72,7 @@ from ..analysis import io, plotting
 from ..analysis.cavity import analyse_cavity
 from ..analysis.interpolation import sampler
 from ..cases import cavity
+from ..driver import distributed
 from ..driver.steady import SteadyTest
 from .base import Job, Plan, build_in, execute, register, write_state_and_energy
 from .sweep import run_jobs
@@ -349,7 +350,7 @@ def sweep(res, *, nx=40, out=None, scheme="modern", dtype=None, t_end=None, t_mi
     combined = run_jobs(jobs, out, names=names, mode=mode, force=force, progress=progress,
                         log=log)
     table = sweep_table(combined["members"])
-    if out is not None:
+    if out is not None and distributed.process_index() == 0:  # every member's, gathered
         with open(f"{out}/sweep_table.md", "w") as fh:
             fh.write(table)
         done = [(a, re) for a, re in zip(combined["analyses"], res) if a is not None]

@@ -9,6 +9,12 @@ test and averaging window, exactly as its single run (``jobs.base.execute``) wou
 chunk, the shortest member's, is common. Each member gets its run directory
 ``out/<name>/`` (the same files as a single run, ``--from`` included); ``out/sweep.json``
 and ``out/sweep_table.md`` collect them.
+
+Over several processes (``driver.distributed``: ``sph-jax sweep --processes N``, or a
+cluster launcher), each process runs its own share of the members (``process_share``) and
+writes their run directories and ``out/sweep.process<k>.json``; the summaries are then
+gathered, and process 0 writes ``sweep.json`` for all of them. A process that dies loses only
+its own members; the others finish theirs and raise ``ProcessLost`` at the gather.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import time
 import numpy as np
 
 from ..analysis import io
-from ..driver import MemberSinks, RunDirectory, RunInterrupted, RunResult, run_sweep
+from ..driver import MemberSinks, RunDirectory, RunInterrupted, RunResult, distributed, run_sweep
 from ..driver.output import NullSink
 from ..engine.batch import default_mode, stack_params
 from .base import finish, prepare
@@ -47,14 +53,20 @@ def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, p
     if len(set(names)) != len(names):
         raise ValueError(f"names must be distinct, got names={names}")
     mode = default_mode() if mode is None else mode
+    multi = distributed.is_distributed()
+    mine = distributed.process_share(len(jobs)) if multi else np.arange(len(jobs))
+    rank = distributed.process_index()
     top = None
-    if out is not None:
+    if out is not None and rank == 0:
         top = RunDirectory(out, outputs=("sweep.json", "sweep_table.md", "centrelines.png",
+                                         *(f"sweep.process{k}.json"
+                                           for k in range(distributed.process_count())),
                                          *names), force=force)
-    prepared = [prepare(j, None if top is None else top.file(n), vtk=vtk, log=log)
-                for j, n in zip(jobs, names)]
+    distributed.barrier("sweep output directory")  # process 0 has taken it over
+    prepared = {int(k): prepare(jobs[k], None if out is None else f"{out}/{names[k]}",
+                                vtk=vtk, log=log) for k in mine}
     groups: dict = {}  # one compiled program per scene and precision
-    for k, p in enumerate(prepared):
+    for k, p in prepared.items():
         groups.setdefault((p.scene, str(np.asarray(p.state.x).dtype)), []).append(k)
     summaries, analyses = [None] * len(jobs), [None] * len(jobs)
     batches = []
@@ -91,7 +103,36 @@ def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, p
                 "interrupted": interrupted,
                 "members": [dict(s, name=n) if s else {"name": n, "status": "not run"}
                             for s, n in zip(summaries, names)]}
+    if multi:
+        combined = _gathered(combined, analyses, mine, out, rank)
+        analyses = combined.pop("analyses")
     if top is not None:
         io.write_json(top.file("sweep.json"), combined)
     combined["analyses"] = analyses
     return combined
+
+
+def _gathered(combined, analyses, mine, out, rank) -> dict:
+    """Every process's members in one summary (process ``rank`` ran ``mine``); its own part
+    is written first, so that a failed gather loses nothing this process computed."""
+    own = {"process": rank, "members": {int(k): combined["members"][k] for k in mine},
+           "batches": combined["batches"], "wall_s": combined["wall_s"],
+           "interrupted": combined["interrupted"],
+           "analyses": {int(k): None if analyses[k] is None else  # what the plot needs
+                        {key: analyses[k][key] for key in ("fine", "ghia") if key in analyses[k]}
+                        for k in mine}}
+    own = io.jsonable(own)
+    if out is not None:
+        io.write_json(f"{out}/sweep.process{rank}.json", own)
+    parts = distributed.allgather_json(own, what="the sweep's member summaries")
+    members, shown = list(combined["members"]), [None] * len(combined["members"])
+    for part in parts:
+        for k, m in part["members"].items():
+            members[int(k)] = m
+        for k, a in part["analyses"].items():
+            shown[int(k)] = a
+    return dict(combined, members=members, analyses=shown,
+                batches=[dict(b, process=p["process"]) for p in parts for b in p["batches"]],
+                wall_s=max(p["wall_s"] for p in parts),
+                interrupted=any(p["interrupted"] for p in parts),
+                n_processes=len(parts))
