@@ -1,23 +1,33 @@
-"""Matplotlib figures of a cavity run (Agg backend, files only)."""
+"""Matplotlib figures of a cavity run, written to files.
+
+The figures are ``matplotlib.figure.Figure`` objects saved with the Agg renderer; pyplot is
+never imported, so the package leaves the user's backend alone (a notebook's inline figures
+stay on after ``import sph_jax``; ``matplotlib.use("Agg")`` at import had switched them off).
+"""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from . import references
 
-from . import references  # noqa: E402
+__all__ = ["subplots", "plot_centrelines", "plot_flow", "plot_kinetic_energy",
+           "plot_sweep_centrelines", "plot_decay", "plot_profile", "finish"]
 
-__all__ = ["plot_centrelines", "plot_flow", "plot_kinetic_energy", "plot_sweep_centrelines",
-           "plot_decay", "plot_profile", "finish"]
+
+def subplots(*args, **kwargs):
+    """``(fig, axes)`` as pyplot's ``subplots`` returns them, on a figure outside pyplot (no
+    backend, nothing to close: ``fig.savefig(path)`` renders it with Agg)."""
+    figsize = kwargs.pop("figsize", None)
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
 
 
 def plot_centrelines(path, analysis, *, re, label="sph_jax"):
     """u(y) on x = 0.5 and v(x) on y = 0.5 against the references available at ``re``."""
     f = analysis["fine"]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4.5))
+    fig, ax = subplots(1, 2, figsize=(10, 4.5))
     ax[0].plot(f["u"], f["s"], "k-", label=label)
     ax[1].plot(f["s"], f["v"], "k-", label=label)
     if references.converged_res(re) is not None:  # the truth first, the published tables beside
@@ -39,14 +49,13 @@ def plot_centrelines(path, analysis, *, re, label="sph_jax"):
         a.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_flow(path, analysis, state=None, *, n_fluid=None, length=1.0, lid_velocity=1.0):
     """Speed and streamlines (from the interpolated grid), vortex centre marked."""
     g, u, v = analysis["grid"], analysis["ugrid"], analysis["vgrid"]
     speed = np.hypot(u, v)
-    fig, ax = plt.subplots(figsize=(6, 5.2))
+    fig, ax = subplots(figsize=(6, 5.2))
     im = ax.pcolormesh(g, g, speed.T, shading="auto", cmap="viridis")
     ax.streamplot(g, g, u.T, v.T, color="w", density=1.4, linewidth=0.6, arrowsize=0.6)
     ax.contour(g, g, analysis["psi"].T, levels=12, colors="k", linewidths=0.4, alpha=0.5)
@@ -58,23 +67,21 @@ def plot_flow(path, analysis, state=None, *, n_fluid=None, length=1.0, lid_veloc
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_kinetic_energy(path, times, energies, *, unit="L/U"):
     """Kinetic energy against time (convergence to steady state); ``times`` in ``unit``."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     ax.plot(times, energies, "k.-", ms=3)
     ax.set(xlabel=f"t / ({unit})", ylabel="kinetic energy", title="convergence in time")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_sweep_centrelines(path, analyses, res):
     """Centrelines of every member of a sweep in one figure (references as markers)."""
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, ax = subplots(1, 2, figsize=(11, 4.5))
     for k, (a, re) in enumerate(zip(analyses, res)):
         f = a["fine"]
         ax[0].plot(f["u"], f["s"], "-", color=f"C{k}", label=f"Re = {re:g}")
@@ -95,12 +102,11 @@ def finish(fig, axes, path, *, dpi=120, fontsize=None):
         a.legend(fontsize=fontsize)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
 
 
 def plot_decay(path, t, exact, measures, *, re):
     """Decay of a Taylor-Green vortex's amplitude against exp(-8 pi^2 t / Re)."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     ax.semilogy(t, exact, "k-", label="exact exp(-8 pi^2 t / Re)")
     for (name, v), mk in zip(measures.items(), ("o", "s", "^")):
         ax.semilogy(t, v, mk, mfc="none", ms=4, label=name)
@@ -110,7 +116,7 @@ def plot_decay(path, t, exact, measures, *, re):
 
 def plot_profile(path, y, u, u_exact, *, t):
     """A channel's velocity profile (particles) against the exact one."""
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = subplots(figsize=(5, 4))
     ax.plot(u, y, ".", ms=3, label="particles")
     ax.plot(u_exact, y, "k-", label="series solution")
     ax.set(xlabel="u", ylabel="y", title=f"Poiseuille at t = {t:.4g}")

@@ -209,12 +209,10 @@ def _orders(rows) -> str:
 
 
 def _plot(path, result):
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..analysis.plotting import subplots
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = subplots(1, 2, figsize=(10, 4))
     for cname, rows in result.items():
         for ax, key in zip(axes, ("converged_u_rms", "converged_v_rms")):
             for re in sorted({r["re"] for r in rows}):
@@ -230,7 +228,6 @@ def _plot(path, result):
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def _slug(name: str) -> str:

@@ -110,12 +110,10 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
 
 def plot_pareto(rows, path):
     """u and v RMS error against the time to solution, one point per (nx, dtype)."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..analysis.plotting import subplots
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = subplots(figsize=(6.5, 4.5))
     for dtype, marker in (("float32", "o"), ("float64", "s")):
         sel = sorted((r for r in rows if r["dtype"] == dtype), key=lambda r: r["nx"])
         if not sel:
@@ -133,7 +131,6 @@ def plot_pareto(rows, path):
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def main(argv=None):

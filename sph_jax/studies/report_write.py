@@ -3,19 +3,14 @@
 
 from __future__ import annotations
 
+import html
 import os
+import re as regex
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import html  # noqa: E402
-import re as regex  # noqa: E402
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..analysis.plotting import finish  # noqa: E402
-from ..analysis.references import ghia  # noqa: E402
+from ..analysis.plotting import finish, subplots
+from ..analysis.references import ghia
 
 __all__ = ["write_report", "plot_report_centrelines", "plot_vortex_centres", "markdown_to_html"]
 
@@ -74,7 +69,7 @@ def _summary_md(summary):
 
 def plot_report_centrelines(path, re, cases, dts):
     """u(y) on x = 0.5 and v(x) on y = 0.5: both schemes, references, the thesis's values."""
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.8))
+    fig, ax = subplots(1, 2, figsize=(11, 4.8))
     for s, c in cases.items():
         col, ls = _STYLE.get(f"sph_jax {s}", ("k", "-"))
         f = c["fine"]
@@ -97,7 +92,7 @@ def plot_report_centrelines(path, re, cases, dts):
 
 def plot_vortex_centres(path, rep):
     """x_c and y_c against Re: references, the published thesis and both schemes."""
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, ax = subplots(1, 2, figsize=(11, 4.2))
     res = [float(r) for r in rep["res"]]
     pos = np.arange(len(res))
     for k in (0, 1):
@@ -116,7 +111,6 @@ def plot_vortex_centres(path, rep):
     ax[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_report(out, rep):

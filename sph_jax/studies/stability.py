@@ -195,15 +195,14 @@ def stress_test(out_dir, *, quick: bool = False, max_steps: int = 20000, log=pri
 def plot_stability(rows, path):
     """One panel per axis (x: the swept value, y: case/dtype), plus the c0 x CFL map."""
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import matplotlib.ticker
+
+    from ..analysis.plotting import subplots
 
     axes = [("c0", "c0_used", "c0 / U", True), ("cfl", "cfl", "dt / stable dt", False),
             ("re", "re", "Re", True), ("nx", "nx", "nx", False),
             ("perturbation", "perturbation", "initial displacement / dx", False)]
-    fig, ax = plt.subplots(2, 3, figsize=(15, 7.5))
+    fig, ax = subplots(2, 3, figsize=(15, 7.5))
     ax = ax.ravel()
     labels = sorted({(r["case"], r["dtype"]) for r in rows})
     for k, (axis, key, title, log) in enumerate(axes):
@@ -227,4 +226,3 @@ def plot_stability(rows, path):
         a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
