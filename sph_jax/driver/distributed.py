@@ -100,7 +100,7 @@ def shutdown() -> None:
 
 def is_distributed() -> bool:
     """True when this process is one of several (``initialize`` ran with more than one)."""
-    return jax.distributed.is_initialized() and jax.process_count() > 1
+    return process_count() > 1
 
 
 def process_index() -> int:
@@ -115,23 +115,11 @@ def process_count() -> int:
 
 def barrier(name: str) -> None:
     """Wait until every process has reached ``barrier(name)`` (nothing in one process)."""
-    if not is_distributed():
-        return
-    from jax.experimental import multihost_utils
+    if is_distributed():
+        from jax.experimental import multihost_utils
 
-    everyone = jax.devices()
-    try:
-        with multihost_utils.live_devices(everyone) as live:
-            if len(live) < len(everyone):
-                raise ProcessLost(f"process {jax.process_index()}: another process died or was "
-                                  f"killed before the barrier {name!r}")
-            multihost_utils.sync_global_devices(name)
-    except ProcessLost:
-        raise
-    except Exception as exc:
-        raise ProcessLost(f"process {jax.process_index()}: the barrier {name!r} failed, so "
-                          f"another process died or was killed ({type(exc).__name__}: "
-                          f"{str(exc).splitlines()[0][:200]})") from exc
+        _with_live_peers(lambda: multihost_utils.sync_global_devices(name),
+                         f"the barrier {name!r}")
 
 
 def process_share(n_members: int, *, index: int | None = None,
@@ -145,36 +133,40 @@ def process_share(n_members: int, *, index: int | None = None,
     return np.array_split(np.arange(int(n_members)), count)[index]
 
 
-def _lost(lost, what: str) -> ProcessLost:
+def _lost(what: str, cause: str) -> ProcessLost:
     return ProcessLost(
-        f"process {jax.process_index()} of {jax.process_count()}: process(es) {lost} died or "
-        f"were killed (no heartbeat), so {what} could not be gathered from them. This "
-        f"process's own members finished and were written; the lost processes' members were "
-        f"not gathered.")
+        f"process {jax.process_index()} of {jax.process_count()}: {cause}, so {what} could "
+        f"not be completed with them. This process's own members finished and were written; "
+        f"the lost processes' members were not gathered.")
+
+
+def _with_live_peers(collective, what: str):
+    """``collective()`` once every live process has arrived; ``ProcessLost`` naming the lost
+    ones instead (a collective with a dead peer would hang)."""
+    from jax.experimental import multihost_utils
+
+    everyone = jax.devices()
+    try:
+        with multihost_utils.live_devices(everyone) as live:  # a barrier over the live ones
+            lost = sorted({d.process_index for d in everyone} - {d.process_index for d in live})
+            if lost:
+                raise _lost(what, f"process(es) {lost} died or were killed (no heartbeat)")
+            return collective()
+    except ProcessLost:
+        raise
+    except multihost_utils.ProcessFailureError as exc:  # a peer failed during the call
+        lost = sorted({d.process_index for d in exc.failed_devices})
+        raise _lost(what, f"process(es) {lost} died or were killed (no heartbeat)") from exc
+    except Exception as exc:  # gloo: "Connection closed by peer"; coordination errors
+        raise _lost(what, f"at least one other process died or was killed "
+                          f"({type(exc).__name__}: {str(exc).splitlines()[0][:200]})") from exc
 
 
 def _allgather(x: np.ndarray, what: str) -> np.ndarray:
     from jax.experimental import multihost_utils
 
-    everyone = jax.devices()
-    try:
-        # a barrier over the live processes: a collective with a dead peer would hang
-        with multihost_utils.live_devices(everyone) as live:
-            lost = sorted({d.process_index for d in everyone} - {d.process_index for d in live})
-            if lost:
-                raise _lost(lost, what)
-            return np.asarray(multihost_utils.process_allgather(x))
-    except ProcessLost:
-        raise
-    except multihost_utils.ProcessFailureError as exc:  # a peer failed during the call
-        raise _lost(sorted({d.process_index for d in exc.failed_devices}), what) from exc
-    except Exception as exc:  # gloo: "Connection closed by peer"; coordination errors
-        raise ProcessLost(
-            f"process {jax.process_index()} of {jax.process_count()}: gathering {what} from "
-            f"the other processes failed, so at least one of them died or was killed "
-            f"({type(exc).__name__}: {str(exc).splitlines()[0][:200]}). This process's own "
-            f"members finished and were written; the lost process's members were not "
-            f"gathered.") from exc
+    return np.asarray(_with_live_peers(lambda: multihost_utils.process_allgather(x),
+                                       f"gathering {what}"))
 
 
 def allgather_json(obj, *, what: str = "results") -> list:

@@ -54,7 +54,7 @@ def run_jobs(jobs, out=None, *, names=None, mode=None, force=False, vtk=False, p
         raise ValueError(f"names must be distinct, got names={names}")
     mode = default_mode() if mode is None else mode
     multi = distributed.is_distributed()
-    mine = distributed.process_share(len(jobs)) if multi else np.arange(len(jobs))
+    mine = distributed.process_share(len(jobs))  # every member in a single process
     rank = distributed.process_index()
     top = None
     if out is not None and rank == 0:
