@@ -192,9 +192,10 @@ def test_3d_validations_at_two_resolutions():
 def test_cube_job_writes_its_files_and_keeps_the_mirror_symmetry(tmp_path):
     """The cube job on 8^3 particles for 0.1 L/U from the perfect lattice (the default start
     is perturbed, ``cases.cavity.CUBE_PERTURBATION``): its files, a lid that drives the
-    mid-plane (u > 0 under the lid, v changes sign across the cube), and the flow's mirror
-    symmetry about z = L/2 (u, v even, w odd) to float32 round-off. The command refuses a
-    bad nx with exit code 2."""
+    mid-plane (u > 0 under the lid, v changes sign across the cube), the flow's mirror
+    symmetry about z = L/2 (u, v even, w odd) to float32 round-off, and errors against the
+    converged cube that say the vortex has not formed. The command refuses a bad nx with
+    exit code 2."""
     import json
 
     from sph_jax import cli
@@ -211,6 +212,10 @@ def test_cube_job_writes_its_files_and_keeps_the_mirror_symmetry(tmp_path):
     prof = np.loadtxt(out / "centrelines.csv", delimiter=",", skiprows=1)
     assert prof[-5, 1] > 0.1  # u just under the lid
     assert s["v_max"] > 0.003 and s["v_min"] < -0.003
+    # errors against the converged cube (Re = 100): there, and large after 0.1 L/U
+    e = s["errors"]
+    assert e["converged_u_rms"] > 0.05 and np.isfinite(e["converged_v_rms"]), e
+    assert e["converged_u_min_diff"] > 0.1, e  # the vortex has not formed yet
     assert cli.main(["cube", "--nx", "2", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
 

@@ -4,7 +4,9 @@
 streamfunction, vortex centre, errors against the references), ``observables``
 (differentiable objectives: centreline error, kinetic energy, psi_min), ``gradients``
 (Taylor tests, ``checked``), ``references`` (Ghia, Botella & Peyret, the seed thesis's
-tables), ``io`` (npz, csv, VTK, json), ``plotting`` (figures).
+tables, our converged references), ``converged`` and ``converged_cube`` (those references'
+own solvers: the square cavity and the cube), ``cube`` (the cube's mid-plane), ``io``
+(npz, csv, VTK, json), ``plotting`` (figures).
 
 The cavity post-processing is importable from here too (``from sph_jax.analysis import
 analyse_cavity``), as before ``analysis`` became a folder.

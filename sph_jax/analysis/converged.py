@@ -34,7 +34,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
 __all__ = ["solve_cavity", "continuation", "centreline_u", "centreline_v", "primary_vortex",
-           "richardson", "converged_table", "REFERENCE_RES", "STATIONS"]
+           "richardson", "richardson_rows", "converged_table", "REFERENCE_RES", "STATIONS"]
 
 REFERENCE_RES = (0.0, 1.0, 10.0, 100.0, 400.0, 1000.0)
 # Stations of the shipped table: every 1/64 (common nodes of all grids from 64 up) plus
@@ -221,14 +221,22 @@ def converged_table(grids=(128, 256, 512), res=REFERENCE_RES, verbose=True):
                       ("v", "y=0.5"): [centreline_v(p, s) for p in psis]}
         vort = [primary_vortex(p) for p in psis]
         for k, name in enumerate(("xc", "yc", "psi_min")):
-            quantities[(name, "vortex")] = [np.array([v[k]]) for v in vort]
-        for (q, line), vals in quantities.items():
-            val, err, order = richardson(*vals)
-            pos = s if line != "vortex" else [np.nan]
-            for k, position in enumerate(pos):
-                rows.append({"re": float(re), "quantity": q, "position": float(position),
-                             "value": float(val[k]), "error": float(err[k]),
-                             "order": float(order[k]), "finest": float(vals[-1][k])})
+            quantities[(name, None)] = [np.array([v[k]]) for v in vort]
+        rows += richardson_rows(re, quantities, s)
+    return rows
+
+
+def richardson_rows(re, quantities, stations):
+    """Table rows from ``{(quantity, line): [values on grids h, h/2, h/4]}``: profiles
+    (values at ``stations``) and scalars (a line of None, one value, position NaN)."""
+    rows = []
+    for (q, line), vals in quantities.items():
+        val, err, order = richardson(*vals)
+        pos = stations if line is not None else [np.nan]
+        for k, position in enumerate(pos):
+            rows.append({"re": float(re), "quantity": q, "position": float(position),
+                         "value": float(val[k]), "error": float(err[k]),
+                         "order": float(order[k]), "finest": float(vals[-1][k])})
     return rows
 
 
@@ -243,26 +251,34 @@ def continuation(res):
     return seq
 
 
-def write_table(rows, path, grids):
-    header = (f"# Converged lid-driven cavity (sph_jax.analysis.converged): 2nd-order FD "
-              f"streamfunction-vorticity, Thom walls, Newton; Richardson from grids "
-              f"{'/'.join(map(str, grids))}; error = Richardson estimate\n")
+def write_table(rows, path, header):
+    """The rows as the shipped CSV: ``header`` (one comment line), then the columns."""
     cols = ("re", "quantity", "position", "value", "error", "order", "finest")
     with open(path, "w") as f:
-        f.write(header + ",".join(cols) + "\n")
+        f.write(f"# {header}\n" + ",".join(cols) + "\n")
         for r in rows:
             f.write(",".join(f"{r[c]:.10g}" if c != "quantity" else r[c] for c in cols) + "\n")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grids", type=int, nargs=3, default=(128, 256, 512))
-    ap.add_argument("--out", default=str(resources.files("sph_jax.data")
-                                          .joinpath("cavity_converged.csv")))
+def table_main(argv, *, description, table, grids, filename, header):
+    """The command line of a reference solver: ``--grids A B C --out PATH`` (default the
+    package's ``filename``); ``table(grids)`` gives the rows, ``header(grids)`` the comment."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--grids", type=int, nargs=3, default=grids)
+    ap.add_argument("--out", default=str(resources.files("sph_jax.data").joinpath(filename)))
     a = ap.parse_args(argv)
-    rows = converged_table(tuple(a.grids))
-    write_table(rows, a.out, a.grids)
+    rows = table(tuple(a.grids))
+    write_table(rows, a.out, header(a.grids))
     print(f"wrote {a.out} ({len(rows)} rows)")
+
+
+def main(argv=None):
+    table_main(argv, description=__doc__.splitlines()[0], table=converged_table,
+               grids=(128, 256, 512), filename="cavity_converged.csv",
+               header=lambda g: (f"Converged lid-driven cavity (sph_jax.analysis.converged): "
+                                 f"2nd-order FD streamfunction-vorticity, Thom walls, Newton; "
+                                 f"Richardson from grids {'/'.join(map(str, g))}; error = "
+                                 f"Richardson estimate"))
 
 
 if __name__ == "__main__":

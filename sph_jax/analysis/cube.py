@@ -10,7 +10,10 @@ with the walls' extension (as the square cavity's analysis: quadratic moving lea
   published cube tables use, e.g. Albensoeder & Kuhlmann 2005 at Re = 1000);
 * ``symmetry_error``: the largest departure from the mirror symmetry on the lines
   z = L/4 and 3L/4, in units of U;
-* ``midplane_slice``: (u, v) on a grid of the plane z = L/2, for the slice figure.
+* ``midplane_slice``: (u, v) on a grid of the plane z = L/2, for the slice figure;
+* ``analyse_cube``: all of these and, where ``references.CUBE_CONVERGED_RES`` holds the
+  Reynolds number, the errors against our converged cube (``analysis.converged_cube``):
+  no published cube table is shipped (see that module).
 """
 
 from __future__ import annotations
@@ -18,9 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..engine.validation import check_dim
-from .cavity import GRID_FRAMES, SAMPLING_ORDER, extender, sample_mean
+from . import references
+from .cavity import GRID_FRAMES, SAMPLING_ORDER, extender, profile_errors, sample_mean
 
-__all__ = ["midplane_centrelines", "symmetry_error", "midplane_slice", "analyse_cube"]
+__all__ = ["midplane_centrelines", "symmetry_error", "midplane_slice", "reference_errors",
+           "analyse_cube"]
 
 
 def _lines(s, length, z):
@@ -61,10 +66,34 @@ def midplane_slice(scene, states, params, *, length=1.0, n_grid=33, order=SAMPLI
     return g, vel[:, 0].reshape(xx.shape), vel[:, 1].reshape(xx.shape)
 
 
-def analyse_cube(scene, states, params, *, length=1.0, lid_velocity=1.0, n_points=101):
+def reference_errors(scene, states, params, re, *, length=1.0, lid_velocity=1.0):
+    """Errors against the converged cube at ``re`` (``references.cube_converged``), or {}
+    where it is not tabulated: ``converged_{u|v}_{rms|max}`` over the interior stations
+    (every L/32, walls left out: their values are imposed); ``analyse_cube`` adds
+    ``converged_<extremum>_diff`` (own minus reference) for u_min, v_max, v_min and their
+    positions. ``states`` already
+    extended; velocities in units of ``lid_velocity``."""
+    if re is None or float(re) not in references.CUBE_CONVERGED_RES:
+        return {}
+    ref = references.cube_converged(float(re))
+    (ys, ur), (_, vr) = ref["u"], ref["v"]  # the same stations for v(x)
+    inner = (ys > 0) & (ys < 1)
+    u, v = midplane_centrelines(scene, states, params, ys[inner], length=length)
+    errors = {"reference": "converged cube (analysis.converged_cube)",
+              "stations": ys[inner], "u": u / lid_velocity, "v": v / lid_velocity,
+              "u_ref": ur[inner], "v_ref": vr[inner]}
+    for comp, r, o in (("u", ur[inner], u), ("v", vr[inner], v)):
+        e = profile_errors(r, o / lid_velocity)
+        errors[f"converged_{comp}_rms"], errors[f"converged_{comp}_max"] = e["rms"], e["max"]
+    return errors
+
+
+def analyse_cube(scene, states, params, *, re=None, length=1.0, lid_velocity=1.0,
+                 n_points=101):
     """Mid-plane centrelines (``fine``: u(y), v(x) at ``n_points``, averaged over ``states``),
     their extrema, the symmetry error and the mid-plane slice (from at most
-    ``analysis.cavity.GRID_FRAMES`` of the states), velocities in units of ``lid_velocity``."""
+    ``analysis.cavity.GRID_FRAMES`` of the states), velocities in units of ``lid_velocity``;
+    ``errors`` against the converged cube at ``re`` where it exists (``reference_errors``)."""
     check_dim(scene, "analysis.cube.analyse_cube", dims=(3,))
     states = states if isinstance(states, (list, tuple)) else [states]
     extend = extender(scene)
@@ -75,10 +104,18 @@ def analyse_cube(scene, states, params, *, length=1.0, lid_velocity=1.0, n_point
     # the slice and the symmetry check from at most GRID_FRAMES frames spread over the window
     few = states[::max(1, -(-len(states) // GRID_FRAMES))]
     g, gu, gv = midplane_slice(scene, few, params, length=length)
-    return {"fine": {"s": s, "u": u, "v": v},
-            "u_min": float(u.min()), "y_at_u_min": float(s[u.argmin()]),
-            "v_max": float(v.max()), "x_at_v_max": float(s[v.argmax()]),
-            "v_min": float(v.min()), "x_at_v_min": float(s[v.argmin()]),
-            "symmetry_error": symmetry_error(scene, few, params, length=length)
-            / lid_velocity,
-            "grid": g / length, "ugrid": gu / lid_velocity, "vgrid": gv / lid_velocity}
+    out = {"fine": {"s": s, "u": u, "v": v},
+           "u_min": float(u.min()), "y_at_u_min": float(s[u.argmin()]),
+           "v_max": float(v.max()), "x_at_v_max": float(s[v.argmax()]),
+           "v_min": float(v.min()), "x_at_v_min": float(s[v.argmin()]),
+           "symmetry_error": symmetry_error(scene, few, params, length=length)
+           / lid_velocity,
+           "grid": g / length, "ugrid": gu / lid_velocity, "vgrid": gv / lid_velocity}
+    errors = reference_errors(scene, states, params, re, length=length,
+                              lid_velocity=lid_velocity)
+    if errors:
+        ext = references.cube_converged(float(re))["extrema"]
+        for name in ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min"):
+            errors[f"converged_{name}_diff"] = out[name] - ext[name][0]
+    out["errors"] = errors
+    return out

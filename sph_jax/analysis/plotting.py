@@ -168,18 +168,41 @@ def plot_pressure_snapshot(path, x, p, *, length, rho_g_h, T, walls=None):
 
 
 def plot_cube_centrelines(path, analysis, *, re):
-    """The cube's mid-plane centrelines; the square cavity's converged solution at the same Re
-    is drawn for orientation only (the cube's side walls slow its mid-plane flow)."""
+    """The cube's mid-plane centrelines against our converged cube where tabulated
+    (``references.cube_converged``); the square cavity's converged solution at the same Re
+    beside, for comparison (the cube's side walls slow its mid-plane flow)."""
     f = analysis["fine"]
     fig, ax = subplots(1, 2, figsize=(10, 4.5))
     ax[0].plot(f["u"], f["s"], "k-", label="sph_jax, cube mid-plane z = L/2")
     ax[1].plot(f["s"], f["v"], "k-", label="sph_jax, cube mid-plane z = L/2")
+    if float(re) in references.CUBE_CONVERGED_RES:
+        c = references.cube_converged(re)
+        ax[0].plot(c["u"][1], c["u"][0], "o", mfc="none", color="C3", ms=4,
+                   label="converged cube (finite volumes)")
+        ax[1].plot(c["v"][0], c["v"][1], "o", mfc="none", color="C3", ms=4,
+                   label="converged cube (finite volumes)")
     if references.converged_res(re) is not None:
         c = references.converged(re, stations="all")
         ax[0].plot(c["u"][1], c["u"][0], ":", color="0.5", label="2-D square cavity (not the cube)")
         ax[1].plot(c["v"][0], c["v"][1], ":", color="0.5", label="2-D square cavity (not the cube)")
     ax[0].set(xlabel="u / U", ylabel="y / L", title=f"u on x = z = 0.5, Re = {re:g}")
     ax[1].set(xlabel="x / L", ylabel="v / U", title=f"v on y = z = 0.5, Re = {re:g}")
+    finish(fig, ax, path, fontsize=8)
+
+
+def plot_cube_convergence(path, curves, reference):
+    """Mid-plane centrelines of several runs (``curves``: [(label, {"s", "u", "v"})]) against
+    the converged cube (``references.cube_converged``)."""
+    fig, ax = subplots(1, 2, figsize=(10, 4.5))
+    for k, (label, f) in enumerate(curves):
+        ax[0].plot(f["u"], f["s"], "-", color=f"C{k}", label=label)
+        ax[1].plot(f["s"], f["v"], "-", color=f"C{k}", label=label)
+    ax[0].plot(reference["u"][1], reference["u"][0], "ko", mfc="none", ms=4,
+               label="converged cube (finite volumes)")
+    ax[1].plot(reference["v"][0], reference["v"][1], "ko", mfc="none", ms=4,
+               label="converged cube (finite volumes)")
+    ax[0].set(xlabel="u / U", ylabel="y / L", title="cube, u on x = z = 0.5")
+    ax[1].set(xlabel="x / L", ylabel="v / U", title="cube, v on y = z = 0.5")
     finish(fig, ax, path, fontsize=8)
 
 

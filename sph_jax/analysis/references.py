@@ -2,8 +2,9 @@
 
 Sources (first line of each CSV): our converged finite-difference solution
 (``cavity_converged.csv``, written by ``analysis.converged``: the reference every
-cavity error is quoted against first); Ghia, Ghia & Shin 1982 JCP 48:387 Tables I-II;
-Botella & Peyret 1998 Comput. Fluids 27:421; primary vortex centres; the seed
+cavity error is quoted against first); our converged finite-volume solution of the cube
+(``cube_converged.csv``, ``analysis.converged_cube``); Ghia, Ghia & Shin 1982 JCP 48:387
+Tables I-II; Botella & Peyret 1998 Comput. Fluids 27:421; primary vortex centres; the seed
 thesis's Tables 1-21; the dam break's surge front measured by Koshizuka & Oka 1996 (Nucl.
 Sci. Eng. 123:421, read from their figure). Two misprints in Ghia's Table I are masked (NaN):
 Re = 3200, y = 0.4531 (printed -0.86636) and Re = 10000, y = 0.5 (printed +0.03111).
@@ -17,7 +18,8 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["converged", "ghia", "botella_peyret", "vortex_centres", "seed_vortex_centres",
+__all__ = ["converged", "cube_converged", "CUBE_CONVERGED_RES", "ghia", "botella_peyret",
+           "vortex_centres", "seed_vortex_centres",
            "seed_centrelines", "dam_break_front",
            "reference_profiles", "converged_res", "CONVERGED_RES", "GHIA_RES", "SEED_RES",
            "GHIA_STATIONS_U", "GHIA_STATIONS_V"]
@@ -27,6 +29,7 @@ GHIA_STATIONS_U = (0.0, 0.0547, 0.0625, 0.0703, 0.1016, 0.1719, 0.2813, 0.4531, 
                    0.7344, 0.8516, 0.9531, 0.9609, 0.9688, 0.9766, 1.0)  # Ghia's Table I y
 GHIA_STATIONS_V = (0.0, 0.0625, 0.0703, 0.0781, 0.0938, 0.1563, 0.2266, 0.2344, 0.5, 0.8047,
                    0.8594, 0.9063, 0.9453, 0.9531, 0.9609, 0.9688, 1.0)  # Ghia's Table II x
+CUBE_CONVERGED_RES = (100.0,)  # analysis.converged_cube.CUBE_RES
 GHIA_RES = (100, 1000, 3200, 5000, 7500, 10000)
 SEED_RES = (0.0, 0.01, 0.1, 1.0, 10.0, 25.0, 40.0, 50.0, 100.0)  # thesis Tables 1-9
 _MISPRINTS = {(3200, 0.4531), (10000, 0.5)}
@@ -74,6 +77,28 @@ def converged(re: float, stations: str = "ghia") -> dict:
     vort = {r["quantity"]: r for r in rows if r["quantity"] in ("xc", "yc", "psi_min")}
     out["vortex"] = tuple(float(vort[q]["value"]) for q in ("xc", "yc", "psi_min"))
     out["vortex_error"] = tuple(float(vort[q]["error"]) for q in ("xc", "yc", "psi_min"))
+    return out
+
+
+@functools.cache
+def cube_converged(re: float) -> dict:
+    """Our converged cube (``analysis.converged_cube``) at ``re``: ``{"u": (y, u)`` on
+    x = z = 1/2, ``"v": (x, v)`` on y = z = 1/2 (every 1/32), ``"u_error", "v_error"``
+    (Richardson estimates), ``"extrema": {name: (value, error)}``} for the names
+    u_min, y_at_u_min, v_max, x_at_v_max, v_min, x_at_v_min."""
+    if float(re) not in CUBE_CONVERGED_RES:
+        raise ValueError(f"re must be one of {CUBE_CONVERGED_RES} for the converged cube, "
+                         f"got re={re!r}")
+    rows = [r for r in _rows("cube_converged.csv") if float(r["re"]) == float(re)]
+    out = {"extrema": {}}
+    for r in rows:
+        if r["quantity"] not in ("u", "v"):
+            out["extrema"][r["quantity"]] = (float(r["value"]), float(r["error"]))
+    for comp in ("u", "v"):
+        sel = [r for r in rows if r["quantity"] == comp]
+        out[comp] = (np.array([float(r["position"]) for r in sel]),
+                     np.array([float(r["value"]) for r in sel]))
+        out[f"{comp}_error"] = np.array([float(r["error"]) for r in sel])
     return out
 
 

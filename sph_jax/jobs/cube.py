@@ -11,9 +11,11 @@ those of the mid-plane z = L/2), the per-regime options and the averaging window
 symmetry about z = L/2, and the mid-plane slice (``slice.png``); ``--vtk`` writes the
 ParaView series.
 
-NOTE: the package holds no published cube table at Re = 100 (Albensoeder & Kuhlmann 2005
-tabulate Re = 1000). The centreline figure draws the 2-D square cavity's converged solution
-for orientation only: it is not the cube's, whose side walls slow the mid-plane flow.
+Errors are quoted against our converged cube (``analysis.converged_cube``: finite volumes
+on 16^3 to 64^3 cells, Richardson-extrapolated), tabulated at Re = 100: the package holds no
+published cube table (Ku, Hirsh & Taylor 1987 and Albensoeder & Kuhlmann 2005 could not be
+retrieved here). The figure draws it, and the 2-D square cavity's converged solution for
+comparison (the cube's side walls slow its mid-plane flow).
 """
 
 from __future__ import annotations
@@ -56,12 +58,15 @@ class CubeJob(CavityJob):
     def analyse(self, result, scene, params, plan) -> dict:
         length, lid = float(scene.fluid_hi[0]), float(params.lid_velocity)
         frames = self.averaged_frames(result, plan)
-        a = analyse_cube(result.scene, frames, params, length=length, lid_velocity=lid)
+        a = analyse_cube(result.scene, frames, params, re=self.settings.re, length=length,
+                         lid_velocity=lid)
         keys = ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min",
                 "symmetry_error")
         summary = {"averaged_frames": len(frames),
                    "average_time": (float(result.state.t) - float(frames[0].t)) / plan.time_unit,
-                   **{k: a[k] for k in keys}}
+                   **{k: a[k] for k in keys},
+                   "errors": {k: v for k, v in a["errors"].items()
+                              if k.startswith("converged_")}}
         return {"summary": summary, "analysis": a}
 
     def write(self, out, result, analysis, scene, params, plan) -> None:
@@ -83,6 +88,15 @@ class CubeJob(CavityJob):
                   f"{s['v_max']:.4f} at x = {s['x_at_v_max']:.2f}, v_min {s['v_min']:.4f} at "
                   f"x = {s['x_at_v_min']:.2f}; symmetry about z = L/2 to "
                   f"{s['symmetry_error']:.2g} U")
+        e = s.get("errors", {})
+        if e:
+            print(f"against the converged cube: u RMS {e['converged_u_rms']:.4f} "
+                  f"(max {e['converged_u_max']:.4f}), v RMS {e['converged_v_rms']:.4f} "
+                  f"(max {e['converged_v_max']:.4f}); u_min {e['converged_u_min_diff']:+.4f}, "
+                  f"v_max {e['converged_v_max_diff']:+.4f}, v_min {e['converged_v_min_diff']:+.4f}")
+        else:
+            print(f"no converged cube reference at Re = {self.settings.re:g} "
+                  f"(tabulated: Re = 100)")
         if s["status"] == "completed":  # ran to t_end without passing the steady test
             print(f"warning: not steady by t_end = {s['plan']['t_end']:g} "
                   f"{s['time_unit_name']}: rerun with a larger --t-end")
