@@ -1,9 +1,9 @@
 """A converged lid-driven-cube reference, computed here: finite volumes + Richardson.
 
 No published table of the cube's mid-plane centrelines at Re = 100 is held by the package
-(Ku, Hirsh & Taylor 1987 JCP 70:439 and Albensoeder & Kuhlmann 2005 JCP 206:536 tabulate
-the cube, but their tables could not be retrieved here and are not reproduced from
-memory). So, as for the square cavity (``analysis.converged``), the SPH cube is judged
+(published cube solutions, e.g. Ku, Hirsh & Taylor 1987 JCP 70:439, pseudospectral, and
+Albensoeder & Kuhlmann 2005 JCP 206:536 at Re = 1000, could not be retrieved here and are
+not reproduced from memory). So, as for the square cavity (``analysis.converged``), the SPH cube is judged
 against a grid-converged solution computed independently of the SPH engine (numpy and
 scipy only).
 
@@ -155,8 +155,8 @@ def solve_cube(n, re, *, guess=None, tol=1e-7, t_max=200.0, slip_z=False, verbos
         v[:, [0, -1]] = 0.0
         w[:, :, [0, -1]] = 0.0
         cube.project(u, v, w, 1.0)
-    # explicit Euler with central fluxes: dt <= h^2 / (6 nu) (diffusion) and
-    # dt <= 2 nu / U^2 (advection; Hirsch 2007 sec. 8.3), with margins
+    # explicit Euler with central fluxes is stable for dt <= h^2 / (6 nu) (diffusion)
+    # and dt <= 2 nu / U^2 (advection against diffusion; von Neumann), with margins
     dt = 0.8 * cube.h**2 / (6 * cube.nu)
     if cube.inertia:
         dt = min(dt, 0.5 * 2 * cube.nu, 0.5 * cube.h)
