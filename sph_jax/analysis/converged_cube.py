@@ -3,9 +3,9 @@
 No published table of the cube's mid-plane centrelines at Re = 100 is held by the package
 (published cube solutions, e.g. Ku, Hirsh & Taylor 1987 JCP 70:439, pseudospectral, and
 Albensoeder & Kuhlmann 2005 JCP 206:536 at Re = 1000, could not be retrieved here and are
-not reproduced from memory). So, as for the square cavity (``analysis.converged``), the SPH cube is judged
-against a grid-converged solution computed independently of the SPH engine (numpy and
-scipy only).
+not reproduced from memory). So, as for the square cavity (``analysis.converged``), the SPH
+cube is judged against a grid-converged solution computed independently of the SPH engine
+(numpy and scipy only).
 
 Method. The incompressible Navier-Stokes equations in the unit cube, lid y = 1 moving
 along +x with U = 1, no slip on the other five faces, nu = 1/Re:
