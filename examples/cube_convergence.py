@@ -21,6 +21,7 @@ import jax
 import numpy as np
 
 from sph_jax.analysis import plotting, references
+from sph_jax.analysis.converged_cube import EXTREMA
 from sph_jax.analysis.cube import analyse_cube
 from sph_jax.driver import read_frames
 from sph_jax.engine.core import State
@@ -51,8 +52,7 @@ def reanalyse(run_dir, t0, t1) -> dict:
            "t_end": summary["t_end"], "run_s": summary["run_s"],
            "compile_s": summary["compile_s"], "steady": summary["steady"],
            "window": [float(f["t"][sel[0]]), float(f["t"][sel[-1]])], "frames": len(sel),
-           **{k: a[k] for k in ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min",
-                                "x_at_v_min", "symmetry_error")},
+           **{k: a[k] for k in (*EXTREMA, "symmetry_error")},
            **{k: float(v) for k, v in a["errors"].items() if k.startswith("converged_")}}
     return row, a
 

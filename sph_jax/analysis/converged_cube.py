@@ -42,10 +42,12 @@ import scipy.optimize as so
 from .converged import richardson_rows, table_main
 
 __all__ = ["solve_cube", "midplane_profiles", "extrema", "converged_cube_table",
-           "CUBE_RES", "CUBE_STATIONS"]
+           "CUBE_RES", "CUBE_STATIONS", "EXTREMA"]
 
 CUBE_RES = (100.0,)
 CUBE_STATIONS = tuple(np.round(np.arange(33) / 32, 6))  # every 1/32, walls included
+# the mid-plane extrema tabulated (and reported by analysis.cube and the cube job)
+EXTREMA = ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min")
 
 
 def _pad(a, axis_walls):
@@ -70,7 +72,7 @@ class _Cube:
     solution: the check against ``analysis.converged``."""
 
     def __init__(self, n, re, slip_z=False):
-        self.n, self.h, self.nu = n, 1.0 / n, (1.0 / re if re > 0 else 1.0)
+        self.h, self.nu = 1.0 / n, (1.0 / re if re > 0 else 1.0)
         self.z_wall = None if slip_z else 0.0
         self.inertia = re > 0  # Re = 0: Stokes flow (nu = 1, no advection)
         k = np.arange(n)
@@ -163,13 +165,14 @@ def solve_cube(n, re, *, guess=None, tol=1e-7, t_max=200.0, slip_z=False, verbos
     t, step, t0 = 0.0, 0, time.perf_counter()
     while True:
         ru, rv, rw = cube.rates(u, v, w)
-        u_old = u.copy()
+        check = (step + 1) % 50 == 0  # the steady test every 50 steps: copy only then
+        u_old = u.copy() if check else None
         u[1:-1] += dt * ru
         v[:, 1:-1] += dt * rv
         w[:, :, 1:-1] += dt * rw
         cube.project(u, v, w, dt)
         t, step = t + dt, step + 1
-        if step % 50 == 0:
+        if check:
             rate = np.max(np.abs(u - u_old)) / dt
             if verbose and step % 1000 == 0:
                 print(f"  n={n} Re={re:g} t={t:.2f} max|du/dt|={rate:.2e} "
@@ -188,13 +191,13 @@ def midplane_profiles(u, v, s):
     c = (np.arange(n) + 0.5) / n
     ucol = 0.5 * (u[n // 2, :, n // 2 - 1] + u[n // 2, :, n // 2])  # x face, z average
     vrow = 0.5 * (v[:, n // 2, n // 2 - 1] + v[:, n // 2, n // 2])
-    ys, xs = np.concatenate([[0.0], c, [1.0]]), np.concatenate([[0.0], c, [1.0]])
-    return (si.CubicSpline(ys, np.concatenate([[0.0], ucol, [1.0]]))(s),
-            si.CubicSpline(xs, np.concatenate([[0.0], vrow, [0.0]]))(s))
+    nodes = np.concatenate([[0.0], c, [1.0]])  # cell centres and the two walls
+    return (si.CubicSpline(nodes, np.concatenate([[0.0], ucol, [1.0]]))(s),
+            si.CubicSpline(nodes, np.concatenate([[0.0], vrow, [0.0]]))(s))
 
 
 def extrema(u, v):
-    """(u_min, y_at_u_min, v_max, x_at_v_max, v_min, x_at_v_min) of the mid-plane lines."""
+    """The ``EXTREMA`` (u_min, y_at_u_min, v_max, ...) of the mid-plane lines, in order."""
     out = []
     for comp, sign, lo, hi in (("u", 1, 0.05, 0.95), ("v", -1, 0.02, 0.6),
                                ("v", 1, 0.4, 0.98)):
@@ -207,9 +210,6 @@ def extrema(u, v):
                                options={"xatol": 1e-9})
         out += [sign * float(r.fun), float(r.x)]
     return tuple(out)
-
-
-_EXTREMA = ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min")
 
 
 def converged_cube_table(grids=(16, 32, 64), res=CUBE_RES, verbose=True):
@@ -230,7 +230,7 @@ def converged_cube_table(grids=(16, 32, 64), res=CUBE_RES, verbose=True):
         ext = [np.array(extrema(f[0], f[1])) for f in fields]
         quantities = {("u", "x=z=0.5"): [p[0] for p in prof],
                       ("v", "y=z=0.5"): [p[1] for p in prof]}
-        for k, name in enumerate(_EXTREMA):
+        for k, name in enumerate(EXTREMA):
             quantities[(name, None)] = [e[k:k + 1] for e in ext]
         rows += richardson_rows(re, quantities, s)
     return rows

@@ -23,6 +23,7 @@ import numpy as np
 from ..engine.validation import check_dim
 from . import references
 from .cavity import GRID_FRAMES, SAMPLING_ORDER, extender, profile_errors, sample_mean
+from .converged_cube import EXTREMA
 
 __all__ = ["midplane_centrelines", "symmetry_error", "midplane_slice", "reference_errors",
            "analyse_cube"]
@@ -115,7 +116,7 @@ def analyse_cube(scene, states, params, *, re=None, length=1.0, lid_velocity=1.0
                               lid_velocity=lid_velocity)
     if errors:
         ext = references.cube_converged(float(re))["extrema"]
-        for name in ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min"):
+        for name in EXTREMA:
             errors[f"converged_{name}_diff"] = out[name] - ext[name][0]
     out["errors"] = errors
     return out

@@ -25,6 +25,7 @@ import dataclasses
 import numpy as np
 
 from ..analysis import plotting
+from ..analysis.converged_cube import EXTREMA
 from ..analysis.cube import analyse_cube
 from .base import execute, register, write_state_and_energy
 from .cavity import CavityJob, CavitySettings, per_side
@@ -60,8 +61,7 @@ class CubeJob(CavityJob):
         frames = self.averaged_frames(result, plan)
         a = analyse_cube(result.scene, frames, params, re=self.settings.re, length=length,
                          lid_velocity=lid)
-        keys = ("u_min", "y_at_u_min", "v_max", "x_at_v_max", "v_min", "x_at_v_min",
-                "symmetry_error")
+        keys = (*EXTREMA, "symmetry_error")
         summary = {"averaged_frames": len(frames),
                    "average_time": (float(result.state.t) - float(frames[0].t)) / plan.time_unit,
                    **{k: a[k] for k in keys},
