@@ -34,7 +34,8 @@ if __name__ == "__main__":
     for rnd in range(2):
         for name, kw in CONFIGS.items():
             scene, state, params = cavity.setup(re=100.0, nx=50, **kw)
-            scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM)
+            scene = nbl.allocate(scene, np.asarray(state.x),
+                                 neighbour_multiplier=NEIGHBOUR_ROOM["cavity"])
             st, _ = timed(scene, state, params)
             st, t1 = timed(scene, st, params)
             st, t2 = timed(scene, st, params)

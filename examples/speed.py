@@ -20,7 +20,7 @@ from sph_jax.studies.scaling import NEIGHBOUR_ROOM
 def measure(nx, n_steps=1000, re=100.0):
     scene, state, params = cavity.setup(re=re, nx=nx)
     # room for the lid's start (+15 % neighbours): a bare rollout cannot reallocate
-    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM)
+    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM["cavity"])
     # spin up so the timed run sees a developed flow (neighbour rebuilds included)
     state, _ = sph_jax.simulate(scene, state, params, n_steps)
     t0 = time.perf_counter()

@@ -1,5 +1,10 @@
 """Benchmark plumbing (the runs themselves are in .ci/run as ``sph-jax bench --quick``)."""
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from sph_jax.studies import bench
@@ -72,3 +77,14 @@ def test_scaling_row_of_the_3d_case(tmp_path):
     assert (tmp_path / "scaling_abc3d.json").exists()
     with pytest.raises(ValueError, match="case must be one of"):
         scaling.scaling(tmp_path, case="cube", log=lambda s: None)
+
+
+def test_speed_example_times_a_run_that_did_not_fail(tmp_path):
+    # examples/speed.py is the README's timing command: it must run (it once passed the whole
+    # NEIGHBOUR_ROOM table as a multiplier) and time a rollout that fits its buffers
+    script = Path(__file__).resolve().parents[1] / "examples" / "speed.py"
+    out = subprocess.run([sys.executable, str(script), "8"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    row = json.loads((tmp_path / "speed.json").read_text())[0]
+    assert row["nx"] == 8 and row["steps"] == 1000 and row["steps_per_s"] > 0

@@ -51,6 +51,23 @@ def test_overflow_is_flagged_and_reallocation_clears_it():
     assert int(nbl.build(fixed, jnp.asarray(x)).status) == 0
 
 
+def test_capacity_at_the_fullest_row_holds_every_pair_and_one_less_flags_it():
+    # the compaction's edge: ranks up to K - 1 are stored, the K-th is dropped and flagged;
+    # a dropped candidate must not land in another row or leave a wrong index behind
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 1.0, (500, 2))
+    scene = nbl.allocate(_scene(2, False, 450, n_wall=50), x)
+    full = int(nbl.brute_force_counts(scene, x).max())
+    exact = nbl.build(scene.replace(neighbour_capacity=full), jnp.asarray(x))
+    assert int(exact.status) == 0
+    assert _pairs(exact, 500) == nbl.brute_force_pairs(scene, x)
+    short = nbl.build(scene.replace(neighbour_capacity=full - 1), jnp.asarray(x))
+    assert int(short.status) & Status.NEIGHBOUR_OVERFLOW
+    kept = _pairs(short, 500)
+    assert kept <= nbl.brute_force_pairs(scene, x)
+    assert len(kept) == int(np.minimum(nbl.brute_force_counts(scene, x), full - 1).sum())
+
+
 def test_verlet_update_rebuilds_only_after_half_skin():
     rng = np.random.default_rng(1)
     x = jnp.asarray(rng.uniform(0.0, 1.0, (200, 2)))

@@ -19,23 +19,34 @@ et al. 2012 eqs. 22-28). The thesis's virtual walls (``wall_model="virtual"``)
 sum their density and strain rate over walls too, so they keep wall-wall pairs.
 
 PROFILE (``examples/profile_step.py`` and ``examples/speed_ablation.py``, cavity Re = 100,
-float32, 2 CPU cores, jaxlib 0.10; ms per call):
+float32, 2 CPU cores, jaxlib 0.10; ms per call). The defaults since issue 16 (h = 1.2 dx,
+4 wall layers: K = 65 slots, 9 x 36 candidates per particle), measured 2026-12-18 back to
+back with the commit before the two-level count in ``_compact`` (``_slots``):
 
-  ============  =====  ======  ======  ========================  ==================
-  nx (N)        step   rates   build   rebuilds / 1000 steps     list per step
-  ============  =====  ======  ======  ========================  ==================
-  50 (3136)     2.2    1.8     5.2     124                       0.66 (30 % of step)
-  100 (11236)   7.7    6.6     27      125                       3.4 (45 %)
-  ============  =====  ======  ======  ========================  ==================
+  ============  ===========  ===========  ===========  =========  =====================
+  nx (N)        step         rates        build        rebuilds   list per step
+                before/now   before/now   before/now   per 1000   before/now
+  ============  ===========  ===========  ===========  =========  =====================
+  50 (3364)     3.6 / 2.8    3.2 / 2.3    15.4 / 5.6   142        2.2 / 0.8 (29 % of step)
+  100 (11664)   17.2 / 14.2  13.6 / 11.1  75.7 / 21.5  142        10.8 / 3.1 (22 %)
+  ============  ===========  ===========  ===========  =========  =====================
 
+* The build was mostly its running count: ``jnp.cumsum`` over a row of 324 candidates is an
+  associative scan on XLA:CPU (log2 324 passes over the block, fused into the scatter's
+  indices); 4.5 / 17 ms alone at nx = 50 / 100. ``_slots`` counts within each cell's run by a
+  product with a triangular matrix of ones and offsets the runs by a cumsum over the 9
+  cells (1.4 / 5.4 ms), and the scatter writes flat indices with ``mode="drop"``. Same lists,
+  bit for bit; the whole build alone (``jit(build)``, best of 7) went from 13.5 / 87 / 310 ms to
+  8.3 / 57 / 165 ms at nx = 50 / 100 / 200 on a slower hour than the table's.
 * The Verlet skin (0.3 dx) is worth 2.7-2.8x: a build costs 2.5-4 force evaluations
-  and runs on one step in eight; without it (``skin = 0``) the cavity runs at 166 / 50
-  steps/s (nx = 50 / 100) instead of 468 / 133 (``speed_ablation.py --repeat 2``).
-* Inside ``build`` the distance test is the small part (1.6 / 6.9 ms); the compaction
-  (row cumsum and scatter into ``(N, K)``) is the rest. Tried and not kept (same
-  lists, ms at nx = 50 / 100): a per-row ``searchsorted`` gather 5.4 / 22 (against
-  4.4 / 28), a binary search by ``take_along_axis`` 5.8 / 34, ``lax.top_k`` 40 / 150,
-  an associative-scan or per-cell cumsum, no faster.
+  and runs on one step in seven or eight; without it (``skin = 0``) the cavity ran at 166 / 50
+  steps/s (nx = 50 / 100) instead of 468 / 133 (``speed_ablation.py --repeat 2``, h = dx,
+  before the two-level count).
+* Tried and not kept (same lists, ms at nx = 50 / 100, h = dx, before the two-level count):
+  a per-row ``searchsorted`` gather 5.4 / 22 (against 4.4 / 28), a binary search by
+  ``take_along_axis`` 5.8 / 34, ``lax.top_k`` 40 / 150, a per-row stable ``argsort`` 94 / 331
+  (2026-12-18); an ``optimization_barrier`` before or after the count: no difference
+  resolved.
 * Wall-wall pairs cost nothing here: the block is dense and ``K`` is set by the fullest
   fluid row, so keeping them changes no shape (471 / 131 steps/s with them): dropping
   them only empties slots of the wall rows (which mask to fluid neighbours anyway).
@@ -160,15 +171,37 @@ def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourLis
     return _compact(scene, cand, mask, x, cell_overflow, n_builds)
 
 
+def _slots(mask: Array, block: int) -> Array:
+    """Inclusive running count of ``mask`` ``(N, M)`` along each row, ``M`` a multiple of ``block``.
+
+    Two levels instead of ``jnp.cumsum``: within each run of ``block`` candidates (one
+    cell's slots) a product with an upper-triangular matrix of ones, then the runs' totals
+    offset by a cumsum over the ``3^dim`` cells. XLA:CPU lowers a long cumsum to an
+    associative scan of ``log2 M`` passes over the block, which fused into the scatter's
+    indices was most of a build (neighbours.py profile note). The products sum zeros and
+    ones, so they are exact in float32 (HIGHEST precision: no TF32 rounding on a GPU).
+    """
+    n, m = mask.shape
+    runs = mask.reshape(n, m // block, block).astype(jnp.float32)
+    tri = jnp.triu(jnp.ones((block, block), jnp.float32))
+    within = jnp.einsum("nrc,cd->nrd", runs, tri, precision=jax.lax.Precision.HIGHEST)
+    total = within[..., -1]
+    before = jnp.cumsum(total, axis=1) - total
+    return (within + before[..., None]).reshape(n, m).astype(jnp.int32)
+
+
 def _compact(scene, cand, mask, x, cell_overflow, n_builds):
-    """Pack the masked candidates left into ``(N, K)`` with sentinel ``N``."""
+    """Pack the masked candidates left into ``(N, K)`` with sentinel ``N``: a scatter of
+    each kept candidate to ``row * K + (its rank in the row)``; ranks past ``K`` are dropped
+    (and flagged)."""
     n = x.shape[0]
     k = scene.neighbour_capacity
-    slot = jnp.cumsum(mask, axis=1) - 1
-    slot = jnp.where(mask & (slot < k), slot, k)  # column k is a trash column
-    rows = jnp.broadcast_to(jnp.arange(n)[:, None], cand.shape)
-    idx = jnp.full((n, k + 1), n, jnp.int32).at[rows, slot].set(cand.astype(jnp.int32))[:, :k]
-    nb_overflow = jnp.max(jnp.sum(mask, axis=1)) > k
+    count = _slots(mask, scene.cell_capacity)
+    slot = count - 1
+    flat = jnp.where(mask & (slot < k), jnp.arange(n, dtype=jnp.int32)[:, None] * k + slot, n * k)
+    idx = (jnp.full((n * k,), n, jnp.int32)
+           .at[flat.ravel()].set(cand.ravel().astype(jnp.int32), mode="drop").reshape(n, k))
+    nb_overflow = jnp.max(count[:, -1]) > k
     status = (jnp.where(nb_overflow, int(Status.NEIGHBOUR_OVERFLOW), 0)
               | jnp.where(cell_overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
     nb = jnp.zeros((), jnp.int32) if n_builds is None else n_builds
