@@ -5,7 +5,9 @@
 For each commit, ``git worktree add`` checks it out in a temporary folder and a fresh
 process times it from there (``PYTHONPATH``), with the same protocol as
 ``examples/speed_ablation.py``: ``cavity.setup(re=100, nx)`` with that commit's defaults,
-1000 spin-up steps, best of two timed 1000-step runs, float32. Only the public API every
+1000 spin-up steps, best of two timed 1000-step runs, float32; the neighbour list sized
+``--room`` (1.3) times the lattice's count, as ``studies.scaling`` does (rows measured
+before 2026-12-18 used each commit's own sizing, ``--room 0``). Only the public API every
 commit has (``cavity.setup``, ``simulate``) is used. The commits are looked up in the
 repository that holds this script.
 """
@@ -26,6 +28,14 @@ import jax, sph_jax
 from sph_jax.cases import cavity
 nx = int(sys.argv[1])
 scene, state, params = cavity.setup(re=100.0, nx=nx)
+room = float(sys.argv[2])
+if room:  # a bare rollout cannot reallocate: room for the lid's start
+    try:
+        from sph_jax.engine import neighbours as nbl
+    except ImportError:  # commits before the engine/ folder
+        from sph_jax import neighbours as nbl
+    import numpy as np
+    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=room)
 """ + TIMED + r"""print(json.dumps({"nx": nx, "n_particles": scene.n, "steps_per_s": 1000 / best,
                   "sph_jax": sph_jax.__file__}))
 """
@@ -41,6 +51,9 @@ def main():
     ap.add_argument("--commits", nargs="+", default=["77b527e", "6b10208", "HEAD"])
     ap.add_argument("--nx", type=int, nargs="+", default=[50, 100])
     ap.add_argument("--out", default="speed_history.json")
+    ap.add_argument("--room", type=float, default=1.3,
+                    help="neighbour list sized this times the lattice's count (0: the "
+                         "commit's own sizing; the defaults since issue 16 overflow it)")
     a = ap.parse_args()
     root = _git("rev-parse", "--show-toplevel", cwd=pathlib.Path(__file__).resolve().parent)
     rows = []
@@ -53,8 +66,8 @@ def main():
                 subject = _git("log", "-1", "--format=%s", sha, cwd=root)
                 env = {**os.environ, "PYTHONPATH": str(tree)}
                 for nx in a.nx:
-                    p = subprocess.run([sys.executable, "-c", CHILD, str(nx)], cwd=tmp, env=env,
-                                       capture_output=True, text=True)
+                    p = subprocess.run([sys.executable, "-c", CHILD, str(nx), str(a.room)],
+                                       cwd=tmp, env=env, capture_output=True, text=True)
                     if p.returncode:
                         raise RuntimeError(f"{sha} nx = {nx}: {p.stderr[-2000:]}")
                     row = {"commit": sha, "subject": subject[:80],
