@@ -31,6 +31,8 @@ back with the commit before the two-level count in ``_compact`` (``_slots``):
   100 (11664)   17.2 / 14.2  13.6 / 11.1  75.7 / 21.5  142        10.8 / 3.1 (22 %)
   ============  ===========  ===========  ===========  =========  =====================
 
+(``rates`` is untouched by the change: its drift between the two runs is the machine's.)
+
 * The build was mostly its running count: ``jnp.cumsum`` over a row of 324 candidates is an
   associative scan on XLA:CPU (log2 324 passes over the block, fused into the scatter's
   indices); 4.5 / 17 ms alone at nx = 50 / 100. ``_slots`` counts within each cell's run by a
