@@ -198,6 +198,9 @@ def _compact(scene, cand, mask, x, cell_overflow, n_builds):
     (and flagged)."""
     n = x.shape[0]
     k = scene.neighbour_capacity
+    if n * k >= 2**31:  # the flat int32 indices below would wrap
+        raise ValueError(f"n_particles x neighbour_capacity must be < 2**31 for the int32 "
+                         f"neighbour list, got {n} x {k} = {n * k}")
     count = _slots(mask, scene.cell_capacity)
     slot = count - 1
     flat = jnp.where(mask & (slot < k), jnp.arange(n, dtype=jnp.int32)[:, None] * k + slot, n * k)
