@@ -9,12 +9,10 @@ two rounds. Usage: python examples/default_cost.py
 import time
 
 import jax
-import numpy as np
 
 import sph_jax
 from sph_jax.cases import cavity
-from sph_jax.engine import neighbours as nbl
-from sph_jax.studies.scaling import NEIGHBOUR_ROOM
+from sph_jax.studies.scaling import with_room
 
 CONFIGS = {"default (h 1.2 dx, linear walls)": {},
            "h = dx, linear walls": {"h_factor": 1.0},
@@ -34,8 +32,7 @@ if __name__ == "__main__":
     for rnd in range(2):
         for name, kw in CONFIGS.items():
             scene, state, params = cavity.setup(re=100.0, nx=50, **kw)
-            scene = nbl.allocate(scene, np.asarray(state.x),
-                                 neighbour_multiplier=NEIGHBOUR_ROOM["cavity"])
+            scene = with_room(scene, state)  # a bare rollout cannot reallocate
             st, _ = timed(scene, state, params)
             st, t1 = timed(scene, st, params)
             st, t2 = timed(scene, st, params)

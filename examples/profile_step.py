@@ -29,7 +29,7 @@ from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
 from sph_jax.engine.rates import evaluate_rates
 from sph_jax.engine.step import check_status, drift
-from sph_jax.studies.scaling import NEIGHBOUR_ROOM
+from sph_jax.studies.scaling import with_room
 
 
 def _best(fn, *args, calls=200, reps=5):
@@ -46,8 +46,7 @@ def _best(fn, *args, calls=200, reps=5):
 
 def profile(nx, spin_up=1000, window=1000):
     scene, state, params = cavity.setup(re=100.0, nx=nx)
-    # room for the lid's start (+15 % neighbours): a bare rollout cannot reallocate
-    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM["cavity"])
+    scene = with_room(scene, state)  # a bare rollout cannot reallocate
     state, _ = sph_jax.simulate(scene, state, params, spin_up)
     nl0 = nbl.build(scene, state.x)
     t_step = np.inf

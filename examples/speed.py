@@ -9,18 +9,15 @@ import sys
 import time
 
 import jax
-import numpy as np
 
 import sph_jax
 from sph_jax.cases import cavity
-from sph_jax.engine import neighbours as nbl
-from sph_jax.studies.scaling import NEIGHBOUR_ROOM
+from sph_jax.studies.scaling import with_room
 
 
 def measure(nx, n_steps=1000, re=100.0):
     scene, state, params = cavity.setup(re=re, nx=nx)
-    # room for the lid's start (+15 % neighbours): a bare rollout cannot reallocate
-    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM["cavity"])
+    scene = with_room(scene, state)  # a bare rollout cannot reallocate
     # spin up so the timed run sees a developed flow (neighbour rebuilds included)
     state, _ = sph_jax.simulate(scene, state, params, n_steps)
     t0 = time.perf_counter()

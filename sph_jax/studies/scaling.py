@@ -32,7 +32,7 @@ import subprocess
 import sys
 import time
 
-__all__ = ["scaling", "NXS", "NXS_3D", "QUICK", "CASES"]
+__all__ = ["scaling", "with_room", "NXS", "NXS_3D", "QUICK", "CASES"]
 
 NXS = (50, 100, 200, 400)
 NXS_3D = (32, 46, 67)  # 33k, 97k and 301k particles
@@ -41,6 +41,18 @@ QUICK = {"nxs": (12, 24), "dtypes": ("float32",), "n_steps": 20}
 # neighbour_multiplier of the timed rollouts' list (see _one); the ABC flow strains its
 # lattice more in the timed steps
 NEIGHBOUR_ROOM = {"cavity": 1.3, "abc3d": 1.5}
+
+
+def with_room(scene, state, case: str = "cavity"):
+    """``scene`` with its neighbour list sized ``NEIGHBOUR_ROOM[case]`` x the count at
+    ``state.x``: the lid's start compresses the fluid below it (the lattice's neighbour count
+    grows by ~15 % in the first 200 steps, 48 -> 55 at nx = 50). The driver reallocates on
+    overflow; a bare, timed rollout cannot, so it needs the room up front."""
+    import numpy as np
+
+    from ..engine import neighbours as nbl
+
+    return nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM[case])
 
 
 def _build(case: str, nx: int, dtype: str):
@@ -56,19 +68,14 @@ def _build(case: str, nx: int, dtype: str):
 def _one(nx: int, dtype: str, n_steps: int, case: str = "cavity") -> dict:
     """Child process: one row; returns it (printed as JSON on the last line by ``main``)."""
     import jax
-    import numpy as np
 
-    from ..engine import neighbours as nbl
     from ..engine.core import describe_status
     from ..engine.rollouts import simulate
 
     t0 = time.perf_counter()
     scene, state, params = _build(case, nx, dtype)
     setup_s = time.perf_counter() - t0
-    # the lid's start compresses the fluid below it: the lattice's neighbour count grows by
-    # ~15 % in the first 200 steps (48 -> 55 at nx = 50). The driver reallocates on overflow;
-    # a bare rollout needs the room up front (NEIGHBOUR_ROOM, the row's neighbour_capacity)
-    scene = nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM[case])
+    scene = with_room(scene, state, case)  # the row's neighbour_capacity
 
     def timed(st, steps=n_steps):
         t = time.perf_counter()
