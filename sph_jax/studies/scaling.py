@@ -52,6 +52,8 @@ def with_room(scene, state, case: str = "cavity"):
 
     from ..engine import neighbours as nbl
 
+    if case not in NEIGHBOUR_ROOM:
+        raise ValueError(f"case must be one of {tuple(NEIGHBOUR_ROOM)}, got case={case!r}")
     return nbl.allocate(scene, np.asarray(state.x), neighbour_multiplier=NEIGHBOUR_ROOM[case])
 
 
