@@ -3,13 +3,14 @@ reproduces quadratics (Shepard's average does not), the "linear" wall velocity r
 linear shear through the walls (Adami's does not), and both lower the error they target."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_physics import _poiseuille_errors
 
 from sph_jax.analysis.interpolation import mirrored_wall_velocity, sample_velocity
-from sph_jax.cases import cavity
+from sph_jax.cases import cavity, periodic
 from sph_jax.studies.accuracy import sampling_error
 
 
@@ -73,3 +74,64 @@ def test_poiseuille_with_each_wall_velocity(wv):
     base = _poiseuille_errors(20, [0.1, 1.0])
     assert max(errs) < 0.02, errs
     assert errs[-1] <= base[-1] * 1.05, (errs, base)
+
+
+def _grid_and_all(scene, state, params, pts, **kw):
+    """The grid's and the all-particle samples (jitted: eager op-by-op tracing is slow)."""
+    out = []
+    for search in ("grid", "all"):
+        f = jax.jit(lambda s, p, q, search=search: sample_velocity(scene, s, p, q, search=search,
+                                                                   **kw))
+        out.append(np.asarray(f(state, params, jnp.asarray(pts, state.x.dtype))))
+    return out
+
+
+def test_grid_sampler_equals_the_all_particle_sums():
+    """The sums over the grid cells around each point (the default) equal the sums over all
+    particles: in the walled cavity (wall velocities included, points on and beyond the
+    walls), in a periodic box (points across the periodic faces) and in 3-D; a disordered
+    fluid, so that no lattice symmetry hides a missed particle."""
+    rng = np.random.default_rng(3)
+    scene, state, params = cavity.setup(re=100.0, nx=20)
+    x = state.x.at[:scene.n_fluid].add(jnp.asarray(rng.normal(0, 0.2 / 20, (scene.n_fluid, 2)),
+                                                   state.x.dtype))
+    state = _with_velocity(eqx.tree_at(lambda s: s.x, state, x), scene.n_fluid,
+                           lambda x, y: np.stack([np.sin(3 * x) * y, x * x - y], 1))
+    pts = rng.uniform(-0.05, 1.05, (200, 2))
+    for order in (0, 2):
+        grid, every = _grid_and_all(scene, state, params, pts, order=order)
+        assert np.all(np.isfinite(grid))
+        np.testing.assert_allclose(grid, every, atol=2e-6, rtol=0)
+    for form in ("linear", "adami"):
+        g, a = (jax.jit(lambda s, p, search=search: mirrored_wall_velocity(
+            scene, s, p, form=form, search=search))(state, params) for search in ("grid", "all"))
+        np.testing.assert_allclose(np.asarray(g), np.asarray(a), atol=2e-6, rtol=0)
+
+    for dim, nx in ((2, 16), (3, 10)):
+        sc, st, pr = periodic.setup(periodic.abc_flow if dim == 3 else periodic.taylor_green_2d,
+                                    dim=dim, nx=nx, nu=0.1, perturbation=0.2)
+        pts = rng.uniform(-0.1, 1.1, (100, dim))  # beyond the faces: minimum images
+        grid, every = _grid_and_all(sc, st, pr, pts, walls=False, order=1)
+        assert np.all(np.isfinite(grid))
+        np.testing.assert_allclose(grid, every, atol=2e-6, rtol=0)
+
+
+def test_grid_sampler_is_nan_when_the_grid_cannot_hold_every_particle_in_reach():
+    """A cell capacity below the fullest cell's occupancy, or an h whose support passes the
+    grid's cut-off, would drop particles from the sums: NaN, not a short sum."""
+    scene, state, params = cavity.setup(re=100.0, nx=20)
+    pts = jnp.asarray([[0.5, 0.5], [0.1, 0.9]], state.x.dtype)
+
+    def sample(sc, prm, search="grid"):
+        return np.asarray(jax.jit(lambda s, p: sample_velocity(sc, s, p, pts, order=2,
+                                                               search=search))(state, prm))
+
+    assert np.all(np.isfinite(sample(scene, params)))
+    small = scene.replace(cell_capacity=4)
+    assert np.all(np.isnan(sample(small, params)))
+    walls = jax.jit(lambda s, p: mirrored_wall_velocity(small, s, p))(state, params)
+    assert np.all(np.isnan(np.asarray(walls)[scene.n_fluid:]))
+    far = eqx.tree_at(lambda p: p.h, params, jnp.asarray(1.5 * scene.cutoff / scene.support,
+                                                         params.h.dtype))
+    assert np.all(np.isnan(sample(scene, far)))
+    assert np.all(np.isfinite(sample(scene, far, "all")))

@@ -56,6 +56,12 @@ def sample_mean(scene, states, params, pts, order, extended, block=512):
     acc = np.zeros((len(pad), pts.shape[1] if pts.ndim == 2 else scene.dim))
     for s in states:
         acc += np.asarray(f(s, params, q))
+    if not np.all(np.isfinite(acc)):
+        raise ValueError(f"the sampled velocities are not finite: a frame holds NaN, or the grid "
+                         f"cannot hold every particle in reach (a cell over Scene.cell_capacity = "
+                         f"{scene.cell_capacity}, or support x h = "
+                         f"{scene.support * float(params.h):.6g} past Scene.cutoff = "
+                         f"{scene.cutoff:.6g}; interpolation._reach)")
     return acc[:m] / len(states)
 
 

@@ -16,8 +16,16 @@ psi_min bias 0.35 % -> 3e-4 %; ``studies.accuracy.sampling_error``).
 
 Dummy wall particles take part with the fluid's velocity continued linearly through the
 wall (``mirrored_wall_velocity``), so profiles stay right up to the walls. Everything here is a
-jnp function of the state and ``params.h``: differentiable. The sums run over all
-particles (no neighbour list): meant for the few hundred points of a profile.
+jnp function of the state and ``params.h``: differentiable.
+
+The sums run over the particles of the 3^dim grid cells around each point
+(``neighbours.candidates_at``, ``search="grid"``): 9 C candidates instead of all N. At the
+cavity's nx = 50 (N = 3364, C = 36, a developed flow) a frame's 512-point quadratic fit
+takes 16 ms against 194 ms over all particles (2026-12-21). ``search="all"`` sums over
+every particle (the reference the tests compare with). A grid cell that holds more
+particles than ``Scene.cell_capacity``, or an ``h`` past the grid's reach
+(``support h > Scene.cutoff``), would drop particles: the samples are
+then NaN instead of silently short.
 """
 
 from __future__ import annotations
@@ -29,24 +37,59 @@ import jax
 import jax.numpy as jnp
 
 from ..engine.core import Params, Scene, State
-from ..engine.neighbours import displacement
+from ..engine.neighbours import candidates_at, displacement
 from ..engine.rates import SHEPARD_FLOOR, wall_box, wall_velocity
 from ..engine.validation import check_params, check_shapes
 from ..physics.boundary import linear_wall_velocity, no_slip_velocity, wall_surface
 from ..physics.kernels import get_kernel
 
 __all__ = ["sample_velocity", "mirrored_wall_velocity", "extend_walls", "sampler",
-           "SAMPLING_ORDERS"]
+           "SAMPLING_ORDERS", "SEARCHES"]
 
 SAMPLING_ORDERS = (0, 1, 2)
+SEARCHES = ("grid", "all")
 
 
-def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="linear"):
+def _reach(scene: Scene, state: State, params: Params, points, n: int, search: str):
+    """The particles ``0..n-1`` that can lie within the kernel's reach of ``points`` ``(M, dim)``.
+
+    Returns ``(j, ok)``: ``j`` ``(M, K)`` int32 indices with sentinel ``n`` (``K = n`` for
+    ``search="all"``, ``3^dim C`` for ``"grid"``), and ``ok``, a bool scalar, False when the
+    grid cannot hold every particle in reach (a cell overflow, or ``support h`` past
+    ``Scene.cutoff``).
+    """
+    if search not in SEARCHES:
+        raise ValueError(f"search must be one of {SEARCHES}, got search={search!r}")
+    if search == "all":
+        return jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32), (points.shape[0], n)), \
+            jnp.ones((), bool)
+    cand, overflow = candidates_at(scene, state.x, points)  # sentinel scene.n
+    within = scene.support * params.h <= scene.cutoff * (1 + 1e-6)
+    return jnp.where(cand < n, cand, n), within & ~overflow
+
+
+def _gather(values, idx):
+    """values ``(n, ...)`` at ``idx`` ``(M, K)``; the sentinel ``n`` reads zeros."""
+    pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
+    return pad[idx]
+
+
+def _norm(d):
+    """|d| over the last axis with a zero gradient at d = 0 (no NaN)."""
+    r2 = jnp.sum(d * d, -1)
+    ok = r2 > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
+
+
+def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="linear",
+                           search="grid"):
     """``(N, dim)`` velocities: fluid as is, dummy walls the fluid's field continued through
     the wall: ``form="linear"`` (default, whatever the solver uses: the linear profile
     through the wall velocity, ``boundary.linear_wall_velocity``, on which the quadratic
     fit's error at the walls depends: 0.0004 U against 0.004 with ``"adami"`` for a
     converged field at nx = 30) or ``"adami"`` (2 v_prescribed - Shepard mean of fluid).
+    ``search``: the fluid neighbours from the grid (default) or all fluid particles
+    (``"all"``); a grid that cannot hold them all gives NaN wall velocities (``_reach``).
 
     Virtual walls (``wall_model="virtual"``) sit on the wall line and carry
     their prescribed velocity as they are.
@@ -59,26 +102,22 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
         return state.v
     if scene.wall_model == "virtual":
         return jnp.concatenate([state.v[:nf], wall_velocity(scene, state.kind[nf:], params)])
-    xw, xf = state.x[nf:], state.x[:nf]
-    w = kern.w(_dist(scene, xw[:, None], xf[None]), params.h, scene.dim)  # all pairs
+    xw = state.x[nf:]
+    j, ok = _reach(scene, state, params, xw, nf, search)
+    d_wf = displacement(scene, _gather(state.x[:nf], j), xw[:, None])  # fluid - wall (Nw, K, dim)
+    w = jnp.where(j < nf, kern.w(_norm(d_wf), params.h, scene.dim), 0.0)
+    wv = jnp.einsum("wk,wkd->wd", w, _gather(state.v[:nf], j))
     vw = wall_velocity(scene, state.kind[nf:], params)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form == "linear":
         normal, d_w = wall_surface(xw, *wall_box(scene, xw.dtype))
-        d_f = jnp.einsum("wfd,wd->wf", xf[None] - xw[:, None], normal) - d_w[:, None]
+        d_f = jnp.einsum("wkd,wd->wk", d_wf, normal) - d_w[:, None]
         d_min = 0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim)
-        v_w = linear_wall_velocity(w.sum(1), w @ state.v[:nf], jnp.sum(w * d_f, axis=1), d_w,
+        v_w = linear_wall_velocity(w.sum(1), wv, jnp.sum(w * d_f, axis=1), d_w,
                                    vw, d_min=d_min, floor=floor)
     else:
-        v_w = no_slip_velocity(w.sum(1), w @ state.v[:nf], vw, floor=floor)
-    return jnp.concatenate([state.v[:nf], v_w])
-
-
-def _dist(scene, a, b):
-    d = displacement(scene, a, b)
-    r2 = jnp.sum(d * d, -1)
-    ok = r2 > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
+        v_w = no_slip_velocity(w.sum(1), wv, vw, floor=floor)
+    return jnp.concatenate([state.v[:nf], jnp.where(ok, v_w, jnp.nan)])
 
 
 def extend_walls(scene: Scene, state: State, params: Params) -> State:
@@ -89,11 +128,12 @@ def extend_walls(scene: Scene, state: State, params: Params) -> State:
 
 
 def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls: bool = True,
-                    order: int = 0, extended: bool = False):
+                    order: int = 0, extended: bool = False, search: str = "grid"):
     """Velocity at ``points`` ``(M, dim)`` -> ``(M, dim)``: Shepard-interpolated
     (``order=0``) or a moving-least-squares fit of degree ``order`` (module docstring).
     ``extended``: ``state`` comes from ``extend_walls`` (its wall velocities are used as
-    they are).
+    they are). ``search``: the particles in reach from the grid (default) or all of them
+    (``"all"``); NaN where the grid cannot hold them all (``_reach``).
 
     Concrete parameters and the state's shapes are checked (``ValueError``), so that an
     observable of a bad input says so instead of returning a number.
@@ -107,31 +147,37 @@ def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls
         raise ValueError(f"points must have shape (M, {scene.dim}), got shape {points.shape}")
     kern = get_kernel(scene.kernel)
     points = jnp.asarray(points, state.x.dtype)
-    v = mirrored_wall_velocity(scene, state, params) if walls and not extended else state.v
+    v = mirrored_wall_velocity(scene, state, params, search=search) \
+        if walls and not extended else state.v
     n = scene.n if walls else scene.n_fluid
-    vol = state.m[:n] / state.rho[:n]
-    w = kern.w(_dist(scene, points[:, None], state.x[None, :n]), params.h, scene.dim) * vol
+    j, ok = _reach(scene, state, params, points, n, search)
+    d = displacement(scene, _gather(state.x[:n], j), points[:, None])  # x_j - x (M, K, dim)
+    vol = _gather(state.m[:n] / state.rho[:n], j)  # sentinel slots: zero volume
+    w = kern.w(_norm(d), params.h, scene.dim) * vol
+    v_j = _gather(v[:n], j)
     if order == 0:
-        return (w @ v[:n]) / jnp.maximum(w.sum(1), 1e-30)[:, None]
-    return _mls(scene, w, points, state.x[:n], v[:n], params.h, order)
+        out = jnp.einsum("mk,mkd->md", w, v_j) / jnp.maximum(w.sum(1), 1e-30)[:, None]
+    else:
+        out = _mls(scene, w, d / params.h, v_j, order)
+    return jnp.where(ok, out, jnp.nan)
 
 
-def _mls(scene, w, points, x, v, h, order):
-    """Value at ``points`` of the weighted least-squares polynomial fit of degree ``order``
-    in (x_j - point) / h, weights ``w`` ``(M, N)``."""
-    d = displacement(scene, x[None], points[:, None]) / h  # (M, N, dim)
+def _mls(scene, w, d, v, order):
+    """Value at the points of the weighted least-squares polynomial fit of degree ``order``
+    in ``d`` = (x_j - point) / h ``(M, K, dim)``, weights ``w`` ``(M, K)``, values ``v``
+    ``(M, K, dim)``."""
     cols = [jnp.ones(d.shape[:2], d.dtype)] + [d[..., a] for a in range(scene.dim)]
     if order == 2:
         cols += [d[..., a] * d[..., b] for a in range(scene.dim) for b in range(a, scene.dim)]
-    basis = jnp.stack(cols, -1)  # (M, N, B)
-    moments = jnp.einsum("mn,mni,mnj->mij", w, basis, basis)
-    rhs = jnp.einsum("mn,mni,nd->mid", w, basis, v)
+    basis = jnp.stack(cols, -1)  # (M, K, B)
+    moments = jnp.einsum("mk,mki,mkj->mij", w, basis, basis)
+    rhs = jnp.einsum("mk,mki,mkd->mid", w, basis, v)
     return jnp.linalg.solve(moments, rhs)[:, 0, :]
 
 
 @functools.lru_cache(maxsize=32)
-def sampler(scene: Scene, order: int = 0, extended: bool = False):
-    """``sample_velocity`` jitted once per (scene, order, extended) for
+def sampler(scene: Scene, order: int = 0, extended: bool = False, search: str = "grid"):
+    """``sample_velocity`` jitted once per (scene, order, extended, search) for
     ``(state, params, points)``."""
     return jax.jit(lambda s, prm, pts: sample_velocity(scene, s, prm, pts, order=order,
-                                                       extended=extended))
+                                                       extended=extended, search=search))

@@ -24,7 +24,9 @@ from jax import Array
 from ..physics.kernels import get_kernel
 from .ranges import check_params
 
-__all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "Scene", "Params",
+__all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "ROW_BLOCK_SLOTS",
+           "ROW_BLOCK_THRESHOLD", "BUILD_BLOCK_THRESHOLD",
+           "Scene", "Params",
            "State", "describe_status", "first_cause", "SimulationError"]
 
 
@@ -83,6 +85,14 @@ CAUSE_ORDER = tuple(_STATUS_TEXT)
 # one. 1e-3 and not 1e-2: in the corners of the thesis cavity (Re = 1, nx = 20, near step
 # 676), where the flow stands still, two pairs came within 0.0145 dx and parted again slowly
 COINCIDENT_FRACTION = 1e-3
+
+# slots per block of rows in the force evaluation (neighbour slots, Scene.row_block) and in
+# the neighbour build (candidate slots, Scene.build_block), and how many slots the rows must
+# hold before the default blocks them: measured against the block size at nx = 50 to 200
+# (performance page, "Blocks of rows")
+ROW_BLOCK_SLOTS = 2**17
+ROW_BLOCK_THRESHOLD = 2**18
+BUILD_BLOCK_THRESHOLD = 2**21
 
 
 # the bits the host driver mends by growing buffers (and rerunning the chunk)
@@ -150,6 +160,19 @@ class Scene:
         ``State`` rows are not the same particle from frame to frame. Off by
         default: on 2 CPU cores memory order made no difference up to nx = 200 and
         the reordering cost 4-14 % (neighbours.py profile note).
+      row_block: fluid rows per block of the force evaluation (``rates.row_blocks``):
+        ``None`` (default) blocks of ``ROW_BLOCK_SLOTS / neighbour_capacity`` rows once
+        the fluid has more than ``ROW_BLOCK_THRESHOLD`` neighbour slots, ``0`` never, ``b``
+        blocks of ``b`` rows. A block's stages run over its ``(b, K)`` pair fields alone,
+        which stay in the cache where the whole ``(N_fluid, K)`` block does not (the cost
+        per slot tripled past ~1.3M slots, performance notes), at the price of each pair's
+        geometry computed twice. Not for the CSPM density filter (``kernel_correction``)
+        or the strain-rate viscosity: both need every row's new values first; they run
+        unblocked.
+      build_block: rows per block of the neighbour-list build (``neighbours.build``), as
+        ``row_block`` with ``3^dim cell_capacity`` candidate slots per row in place of
+        ``neighbour_capacity`` and ``BUILD_BLOCK_THRESHOLD``: ``None`` (default)
+        automatic, ``0`` never, ``b`` rows. Same list either way.
       density: "summation" (Adami 2013 eq. 7; thesis 4.8), "continuity"
         (Monaghan 1992 eq. 3.1; thesis 5.12) or "normalised" (Randles & Libersky
         1996; thesis 4.14, CSPM 3.68 applied to the density). NOTE: as in Liu &
@@ -253,6 +276,8 @@ class Scene:
     neighbour_capacity: int = 32
     cell_capacity: int = 16
     sort_by_cell: bool = False
+    row_block: int | None = None
+    build_block: int | None = None
     density: str = "summation"
     pressure_form: str = "adami"
     viscosity: str = "morris"
@@ -321,6 +346,10 @@ class Scene:
                              f"coincident_fraction={self.coincident_fraction!r}")
         if self.skin < 0:
             raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
+        for name in ("row_block", "build_block"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 0):
+                raise ValueError(f"{name} must be None or an int >= 0, got {name}={v!r}")
         for name in ("neighbour_capacity", "cell_capacity"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {name}={getattr(self, name)!r}")
@@ -385,6 +414,21 @@ class Scene:
         return get_kernel(self.kernel).support
 
     @property
+    def fluid_row_block(self) -> int | None:
+        """Fluid rows per block of the force evaluation, ``None`` for all at once
+        (``row_block``)."""
+        if self.kernel_correction or self.viscosity == "strain_rate":
+            return None
+        return _block(self.row_block, self.n_fluid, self.neighbour_capacity,
+                      ROW_BLOCK_THRESHOLD)
+
+    @property
+    def build_row_block(self) -> int | None:
+        """Rows per block of the neighbour build, ``None`` for all at once (``build_block``)."""
+        return _block(self.build_block, self.n, 3**self.dim * self.cell_capacity,
+                      BUILD_BLOCK_THRESHOLD)
+
+    @property
     def cutoff(self) -> float:
         """Static interaction radius of the grid: support * h_max + skin [m]."""
         return self.support * self.h_max + self.skin
@@ -399,6 +443,16 @@ class Scene:
 
     def replace(self, **kw) -> Scene:
         return dataclasses.replace(self, **kw)
+
+
+def _block(choice, rows, slots_per_row, threshold):
+    """Rows per block (``Scene.row_block`` / ``build_block``): ``choice``, or with ``None``
+    ``ROW_BLOCK_SLOTS`` slots' worth once the rows hold more than ``threshold`` slots;
+    ``None`` for all ``rows`` at once."""
+    b = choice
+    if b is None:
+        b = max(1, ROW_BLOCK_SLOTS // slots_per_row) if rows * slots_per_row > threshold else 0
+    return None if b == 0 or b >= rows else b
 
 
 def _choice(name, value, options):

@@ -21,7 +21,7 @@ sum their density and strain rate over walls too, so they keep wall-wall pairs.
 PROFILE (``examples/profile_step.py`` and ``examples/speed_ablation.py``, cavity Re = 100,
 float32, 2 CPU cores, jaxlib 0.10; ms per call). The defaults since issue 16 (h = 1.2 dx,
 4 wall layers: K = 65 slots, 9 x 36 candidates per particle), measured 2026-12-18 back to
-back with the commit before the two-level count in ``_compact`` (``_slots``):
+back with the commit before the two-level count in ``_pack`` (``_slots``):
 
   ============  ===========  ===========  ===========  =========  =====================
   nx (N)        step         rates        build        rebuilds   list per step
@@ -81,7 +81,7 @@ from jax import Array
 from .core import Scene, Status
 
 __all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "build_sorted",
-           "needs_rebuild",
+           "needs_rebuild", "candidates_at", "build_blocks",
            "cell_order", "permute_rows", "cell_counts", "brute_force_counts",
            "brute_force_pairs", "displacement"]
 
@@ -127,50 +127,116 @@ def _strides(scene: Scene) -> np.ndarray:
     return np.cumprod((1,) + tuple(shape[::-1][:-1]))[::-1].astype(np.int32)
 
 
-def _candidates(scene: Scene, x: Array):
-    """Candidate neighbours from the 3^dim surrounding cells. ``(N, 3^dim * C)``."""
-    n = x.shape[0]
+class _CellTable(eqx.Module):
+    """The particles sorted by row-major cell: ``order`` ``(N,)``, each cell's ``start`` and
+    ``count`` ``(n_cells,)``, and ``overflow``, True when a cell holds more than
+    ``Scene.cell_capacity``."""
+
+    order: Array
+    start: Array
+    count: Array
+    overflow: Array
+
+
+def _cell_table(scene: Scene, x: Array) -> _CellTable:
     shape = np.asarray(scene.grid_shape, np.int32)
-    n_cells = int(np.prod(shape))
-    cap = scene.cell_capacity
-    c = _cell_coords(scene, x)
-    strides = _strides(scene)
-    flat = (c * strides).sum(-1)
+    flat = (_cell_coords(scene, x) * _strides(scene)).sum(-1)
     order = jnp.argsort(flat).astype(jnp.int32)
     sorted_cells = flat[order]
-    cells = jnp.arange(n_cells, dtype=flat.dtype)
+    cells = jnp.arange(int(np.prod(shape)), dtype=flat.dtype)
     start = jnp.searchsorted(sorted_cells, cells, side="left")
     count = jnp.searchsorted(sorted_cells, cells, side="right") - start
-    cell_overflow = jnp.max(count) > cap
+    return _CellTable(order=order, start=start, count=count,
+                      overflow=jnp.max(count) > scene.cell_capacity)
 
+
+def _stencil(scene: Scene, table: _CellTable, points: Array) -> Array:
+    """The particles of the 3^dim cells around each of ``points`` ``(M, dim)``:
+    ``(M, 3^dim C)``, sentinel ``N``."""
+    n = table.order.shape[0]
+    shape = np.asarray(scene.grid_shape, np.int32)
+    cap = scene.cell_capacity
+    c = _cell_coords(scene, points)
     offsets = np.array(list(itertools.product((-1, 0, 1), repeat=scene.dim)), np.int32)
-    nc = c[:, None, :] + offsets[None]  # (N, 3^d, d)
+    nc = c[:, None, :] + offsets[None]  # (M, 3^d, d)
     per = np.asarray(scene.periodic)
     valid_cell = jnp.all(per | ((nc >= 0) & (nc < shape)), axis=-1)
     nc = jnp.where(per, jnp.mod(nc, shape), jnp.clip(nc, 0, shape - 1))
-    nflat = (nc * strides).sum(-1)  # (N, 3^d)
+    nflat = (nc * _strides(scene)).sum(-1)  # (M, 3^d)
     slot = jnp.arange(cap, dtype=jnp.int32)
-    pos = start[nflat][..., None] + slot  # (N, 3^d, C)
-    ok = valid_cell[..., None] & (slot < count[nflat][..., None])
-    cand = jnp.where(ok, order[jnp.clip(pos, 0, n - 1)], n)
-    return cand.reshape(n, -1), cell_overflow
+    pos = table.start[nflat][..., None] + slot  # (M, 3^d, C)
+    ok = valid_cell[..., None] & (slot < table.count[nflat][..., None])
+    cand = jnp.where(ok, table.order[jnp.clip(pos, 0, n - 1)], n)
+    return cand.reshape(points.shape[0], -1)
+
+
+def candidates_at(scene: Scene, x: Array, points: Array):
+    """Candidate neighbours of ``points`` ``(M, dim)`` among the particles at ``x`` ``(N, dim)``:
+    the particles of the 3^dim cells around each point's cell.
+
+    Returns ``(cand, cell_overflow)``: ``cand`` ``(M, 3^dim * C)`` int32 particle indices,
+    sentinel ``N`` in empty slots (``C = scene.cell_capacity``), holding every particle
+    within ``scene.cutoff`` of each point (the cells are at least that wide); and a bool,
+    True when a cell holds more than ``C`` particles (then some are missing). Points outside
+    the box fall in its edge cells (walled axes clamp, periodic axes wrap), which still holds
+    every particle in reach of them. Not differentiable in ``x`` or ``points`` (integers).
+    """
+    x, points = jax.lax.stop_gradient(x), jax.lax.stop_gradient(points)
+    table = _cell_table(scene, x)
+    return _stencil(scene, table, points), table.overflow
+
+
+def build_blocks(scene: Scene):
+    """``(rows, n_blocks)`` of the neighbour build (``Scene.build_block``), or ``None`` for
+    every row at once."""
+    b = scene.build_row_block
+    return None if b is None else (b, -(-scene.n // b))
+
+
+def _row_pairs(scene: Scene, x: Array, table: _CellTable, lo, size: int):
+    """Candidates ``(size, 3^dim C)`` of rows ``lo .. lo + size`` and which are pairs: within
+    the cut-off, no self, no wall-wall pairs unless the scene keeps them."""
+    n = x.shape[0]
+    xi = x[lo:lo + size] if isinstance(lo, int) else jax.lax.dynamic_slice_in_dim(x, lo, size)
+    cand = _stencil(scene, table, xi)
+    d = displacement(scene, xi[:, None, :], x[jnp.clip(cand, 0, n - 1)])
+    r2 = jnp.sum(d * d, axis=-1)
+    i = lo + jnp.arange(size, dtype=jnp.int32)[:, None]
+    mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2)
+    if not scene.wall_wall_pairs:
+        mask = mask & ~((i >= scene.n_fluid) & (cand >= scene.n_fluid))
+    return cand, mask
 
 
 def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourList:
-    """Build the neighbour list for positions ``x`` ``(N, dim)`` (jittable)."""
+    """Build the neighbour list for positions ``x`` ``(N, dim)`` (jittable).
+
+    Over all rows at once, or (``Scene.build_block``) a ``lax.map`` over blocks of rows, so
+    that one block's ``(rows, 3^dim C)`` candidate fields are live at a time; the last block
+    starts at ``N - rows`` and its repeated rows are dropped. Same list either way.
+    """
     x = jax.lax.stop_gradient(x)
     n = x.shape[0]
-    cand, cell_overflow = _candidates(scene, x)
-    xj = x[jnp.clip(cand, 0, n - 1)]
-    d = displacement(scene, x[:, None, :], xj)
-    r2 = jnp.sum(d * d, axis=-1)
-    i = jnp.arange(n, dtype=jnp.int32)[:, None]
-    is_wall_i = i >= scene.n_fluid
-    is_wall_j = cand >= scene.n_fluid
-    mask = (cand < n) & (cand != i) & (r2 < scene.cutoff**2)
-    if not scene.wall_wall_pairs:
-        mask = mask & ~(is_wall_i & is_wall_j)
-    return _compact(scene, cand, mask, x, cell_overflow, n_builds)
+    k = scene.neighbour_capacity
+    if n * k >= 2**31:  # the flat int32 indices of _pack would wrap
+        raise ValueError(f"n_particles x neighbour_capacity must be < 2**31 for the int32 "
+                         f"neighbour list, got {n} x {k} = {n * k}")
+    table = _cell_table(scene, x)
+    blocks = build_blocks(scene)
+    if blocks is None:
+        idx, counts = _pack(scene, *_row_pairs(scene, x, table, 0, n))
+    else:
+        b, nb = blocks
+        idx, counts = jax.lax.map(
+            lambda q: _pack(scene, *_row_pairs(scene, x, table, jnp.minimum(q * b, n - b), b)),
+            jnp.arange(nb, dtype=jnp.int32))
+        dup = nb * b - n
+        idx = jnp.concatenate([idx[:-1].reshape(-1, k), idx[-1, dup:]])
+        counts = jnp.concatenate([counts[:-1].reshape(-1), counts[-1, dup:]])
+    status = (jnp.where(jnp.max(counts) > k, int(Status.NEIGHBOUR_OVERFLOW), 0)
+              | jnp.where(table.overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
+    nb0 = jnp.zeros((), jnp.int32) if n_builds is None else n_builds
+    return NeighbourList(idx=idx, x_ref=x, status=status, n_builds=nb0 + 1)
 
 
 def _slots(mask: Array, block: int) -> Array:
@@ -192,25 +258,19 @@ def _slots(mask: Array, block: int) -> Array:
     return (within + before[..., None]).reshape(n, m).astype(jnp.int32)
 
 
-def _compact(scene, cand, mask, x, cell_overflow, n_builds):
-    """Pack the masked candidates left into ``(N, K)`` with sentinel ``N``: a scatter of
-    each kept candidate to ``row * K + (its rank in the row)``; ranks past ``K`` are dropped
-    (and flagged)."""
-    n = x.shape[0]
+def _pack(scene: Scene, cand: Array, mask: Array):
+    """Pack the masked candidates of ``R`` rows left into ``(R, K)`` with sentinel ``N``: a
+    scatter of each kept candidate to ``row * K + (its rank in the row)``; ranks past ``K``
+    are dropped. Returns ``(idx, counts)``, ``counts`` ``(R,)`` each row's pairs (an
+    overflow where it passes ``K``)."""
+    r = cand.shape[0]
     k = scene.neighbour_capacity
-    if n * k >= 2**31:  # the flat int32 indices below would wrap
-        raise ValueError(f"n_particles x neighbour_capacity must be < 2**31 for the int32 "
-                         f"neighbour list, got {n} x {k} = {n * k}")
     count = _slots(mask, scene.cell_capacity)
     slot = count - 1
-    flat = jnp.where(mask & (slot < k), jnp.arange(n, dtype=jnp.int32)[:, None] * k + slot, n * k)
-    idx = (jnp.full((n * k,), n, jnp.int32)
-           .at[flat.ravel()].set(cand.ravel().astype(jnp.int32), mode="drop").reshape(n, k))
-    nb_overflow = jnp.max(count[:, -1]) > k
-    status = (jnp.where(nb_overflow, int(Status.NEIGHBOUR_OVERFLOW), 0)
-              | jnp.where(cell_overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
-    nb = jnp.zeros((), jnp.int32) if n_builds is None else n_builds
-    return NeighbourList(idx=idx, x_ref=x, status=status, n_builds=nb + 1)
+    flat = jnp.where(mask & (slot < k), jnp.arange(r, dtype=jnp.int32)[:, None] * k + slot, r * k)
+    idx = (jnp.full((r * k,), scene.n, jnp.int32)
+           .at[flat.ravel()].set(cand.ravel().astype(jnp.int32), mode="drop").reshape(r, k))
+    return idx, count[:, -1]
 
 
 def needs_rebuild(scene: Scene, nl: NeighbourList, x: Array) -> Array:

@@ -11,6 +11,7 @@ summed density and strain rate for the thesis's virtual particles).
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ..physics import eos
@@ -56,7 +57,7 @@ from . import neighbours as nbl
 from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "wall_box", "coincidence", "SHEPARD_FLOOR"]
+           "wall_velocity", "wall_box", "coincidence", "row_blocks", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -84,7 +85,7 @@ def _linear_wall_velocity(scene, x_w, pw, fluid_mask, v_f, v_wall, floor, d_min)
                                 jnp.sum(w * d_f, axis=1), d_w, v_wall, d_min=d_min, floor=floor)
 
 
-def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j):
+def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j, rows):
     """``v_j`` with the wall neighbours' velocity mirrored per pair (``Scene.wall_velocity``
     "mirror", ``boundary.mirror_wall_velocity_pair``); d_i floored at a quarter spacing."""
     nf = scene.n_fluid
@@ -93,13 +94,13 @@ def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j):
     vw = jnp.concatenate([jnp.zeros((nf, scene.dim), v_f.dtype),
                           wall_velocity(scene, state.kind[nf:], params)])
     lo, hi, walled = wall_box(scene, v_f.dtype)
-    spacing = (state.m[:nf] / state.rho[:nf]) ** (1.0 / scene.dim)
+    spacing = (_take(state.m, rows) / _take(state.rho, rows)) ** (1.0 / scene.dim)
     mirrored = mirror_wall_velocity_pair(pf.xij, x_j, v_f, _gather(vw, pf.j), lo, hi, walled,
                                          d_min=0.25 * spacing[:, None])
     return jnp.where(wall[..., None], mirrored, v_j)
 
 
-def _density_diffusion(scene: Scene, state: State, params: Params, pf, h, m_j):
+def _density_diffusion(scene: Scene, state: State, params: Params, pf, h, m_j, rows):
     """delta-SPH term of the fluid rows (``physics.diffusion``), from the densities the
     continuity equation carries (``state.rho``); fluid-fluid pairs only."""
     nf = scene.n_fluid
@@ -108,11 +109,11 @@ def _density_diffusion(scene: Scene, state: State, params: Params, pf, h, m_j):
     hydro = None
     if scene.density_diffusion == "fourtakas":
         g = params.body_force if scene.body_force else jnp.zeros((scene.dim,), state.x.dtype)
-        rho_i = state.rho[:nf]
+        rho_i = _take(state.rho, rows)
         hydro = hydrostatic_density_difference(
             pf.xij, g, params.rho0, lambda p: eos.density_from_pressure(scene, p, params),
             eos.pressure(scene, rho_i, params), rho_i)
-    return density_diffusion_rate(pf, fluid, params.delta, h, params.c0, state.rho[:nf],
+    return density_diffusion_rate(pf, fluid, params.delta, h, params.c0, _take(state.rho, rows),
                                   rho_j, jnp.where(fluid, m_j / rho_j, 0.0), hydro)
 
 
@@ -122,16 +123,32 @@ def _gather(values, idx):
     return pad[idx]
 
 
-def _rows(scene: Scene, kern, state: State, params: Params, nl, lo: int, hi: int,
-          gradients: bool):
-    """Pair geometry of rows ``lo:hi``, the pair smoothing length and W(0, h_i)."""
+def _take(values, rows):
+    """The target rows ``rows = (lo, size)`` of ``values`` ``(N, ...)``: a static slice, or a
+    dynamic one when ``lo`` is traced (a block of ``row_blocks``)."""
+    lo, size = rows
+    if isinstance(lo, int):
+        return values[lo:lo + size]
+    return jax.lax.dynamic_slice_in_dim(values, lo, size)
+
+
+def row_blocks(scene: Scene):
+    """``(block, n_blocks)`` of the fluid rows' evaluation (``Scene.row_block``), or ``None``
+    for all fluid rows at once."""
+    b = scene.fluid_row_block
+    return None if b is None else (b, -(-scene.n_fluid // b))
+
+
+def _rows(scene: Scene, kern, state: State, params: Params, nl, rows, gradients: bool):
+    """Pair geometry of the target rows ``rows = (lo, size)``, the pair smoothing length and
+    W(0, h_i)."""
     x, n = state.x, scene.n
-    idx = nl.idx[lo:hi]
-    xij = nbl.displacement(scene, x[lo:hi, None, :], _gather(x, idx))
+    idx = _take(nl.idx, rows)
+    xij = nbl.displacement(scene, _take(x, rows)[:, None, :], _gather(x, idx))
     if scene.smoothing_length == "constant":
         h, h_self = params.h, params.h
     else:  # pair smoothing length h_ij = (h_i + h_j) / 2 (Liu & Liu 2003 eq. 4.84)
-        h_self = state.h[lo:hi]
+        h_self = _take(state.h, rows)
         h = jnp.where(idx < n, 0.5 * (h_self[:, None] + _gather(state.h, idx)), h_self[:, None])
     geom = pair_geometry if gradients else wall_pair_geometry
     pairs = geom(kern, scene.dim, h, idx, xij, n)
@@ -182,36 +199,45 @@ class _Walls(eqx.Module):
 
 
 def fluid_density(scene: Scene, state: State, nl, params: Params, rho_start=None, *,
-                  kick: float = 0.5, v_eval=None, rho_eval=None) -> _Fluid:
+                  kick: float = 0.5, v_eval=None, rho_eval=None, rows=None,
+                  v_all=None) -> _Fluid:
     """Stage 1: fluid pairs (gradient-corrected, thesis 3.70), density by the scene's scheme
     (summation Adami 2013 eq. 7 / thesis 4.8, normalised thesis 4.14, continuity Monaghan 1992
-    eq. 3.1 / thesis 5.12; CSPM filter thesis 3.68) and pressure (``physics.eos``)."""
+    eq. 3.1 / thesis 5.12; CSPM filter thesis 3.68) and pressure (``physics.eos``).
+
+    ``rows = (lo, size)``: the target fluid rows (default all); ``rho_start``, ``v_eval`` and
+    ``rho_eval`` are then those rows', and ``v_all`` every fluid particle's velocity the
+    neighbours carry (default ``v_eval``)."""
     kern = get_kernel(scene.kernel)
     nf = scene.n_fluid
+    rows = (0, nf) if rows is None else rows
     m, dt = state.m, params.dt
     v_wall = wall_velocity(scene, state.kind[nf:], params)
-    v_f = state.v[:nf] if v_eval is None else v_eval
-    m_f, rho_prev = m[:nf], state.rho
+    v_f = _take(state.v, rows) if v_eval is None else v_eval
+    m_f, rho_prev = _take(m, rows), state.rho
 
-    pf, h_f, w0_f = _rows(scene, kern, state, params, nl, 0, nf, True)
+    pf, h_f, w0_f = _rows(scene, kern, state, params, nl, rows, True)
     if scene.gradient_correction:  # volumes of the previous step: densities come next
         inv_m = gradient_correction_matrix(pf, _gather(m / rho_prev, pf.j))
         pf = correct_gradients(pf, inv_m)
     m_j = _gather(m, pf.j)
 
-    drho = jnp.zeros((nf,), state.x.dtype)
+    drho = jnp.zeros((rows[1],), state.x.dtype)
     if scene.density == "continuity" or scene.smoothing_length == "rate":
-        v_all = jnp.concatenate([v_f, v_wall])
-        drho = continuity_density_rate(pf, v_f, _gather(v_all, pf.j), m_j)
+        v_fj = v_f if v_all is None else v_all
+        drho = continuity_density_rate(pf, v_f, _gather(jnp.concatenate([v_fj, v_wall]), pf.j),
+                                       m_j)
     if scene.density_diffusion != "none":
-        drho = drho + _density_diffusion(scene, state, params, pf, h_f, m_j)
+        drho = drho + _density_diffusion(scene, state, params, pf, h_f, m_j, rows)
     if scene.density == "summation":
         rho_f = density_summation(pf, m_f, w0_f)
     elif scene.density == "normalised":
-        rho_f = density_normalised(pf, m_f, rho_prev[:nf], m_j, _gather(rho_prev, pf.j), w0_f)
+        rho_f = density_normalised(pf, m_f, _take(rho_prev, rows), m_j, _gather(rho_prev, pf.j),
+                                   w0_f)
     else:
         rho_f = rho_start + kick * dt * drho
     if scene.kernel_correction:  # Shepard / CSPM filter of the density (thesis 3.68)
+        # every fluid row's new density: never blocked (Scene.row_block)
         rho_c = jnp.concatenate([rho_f, rho_prev[nf:]])
         rho_f = shepard_filter(pf, w0_f, rho_f, m_f / rho_f, _gather(rho_c, pf.j),
                                _gather(m / rho_c, pf.j))
@@ -238,7 +264,7 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
     v_wall = wall_velocity(scene, state.kind[nf:], params)
     pw = None
     if nw and scene.wall_model != "none":
-        pw, _, w0_w = _rows(scene, kern, state, params, nl, nf, n,
+        pw, _, w0_w = _rows(scene, kern, state, params, nl, (nf, nw),
                             scene.viscosity == "strain_rate")
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), x.dtype), params.h, dim)
     if pw is not None and scene.wall_model == "adami":
@@ -291,7 +317,8 @@ def strain_rates(scene: Scene, f: _Fluid, w: _Walls):
     return jnp.concatenate([eps_f, eps_w])
 
 
-def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, eps):
+def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, eps,
+             rows=None):
     """Stage 4: the fluid's accelerations.
 
     Pressure (Adami 2013 eq. 8, Monaghan 1992 eq. 3.3 / thesis 4.20, or thesis 4.17),
@@ -300,19 +327,22 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
     pressure (Adami 2013 eqs. 13-15), wall repulsion (Monaghan 1994 eq. 4.1) and the body
     force. Returns ``(dvdt, dvtdt, cons, visc, v_j, rho_j)``: ``cons`` / ``visc`` the per-pair
     conservative and viscous parts ``(Nf, K, dim)`` the energy equation needs, ``v_j`` and
-    ``rho_j`` the neighbours' velocity and density (padded slots: 0 and 1).
+    ``rho_j`` the neighbours' velocity and density (padded slots: 0 and 1). ``rows``: the
+    target fluid rows ``(lo, size)`` of ``f`` (default all).
     """
     n, nf, dim = scene.n, scene.n_fluid, scene.dim
     nw = n - nf
-    pf, m_f = f.pairs, state.m[:nf]
+    rows = (0, nf) if rows is None else rows
+    pf, m_f = f.pairs, _take(state.m, rows)
     rho_f, p_f, v_f, m_j = f.rho, f.p, f.v, f.m_j
     dtype = state.x.dtype
     # Per-particle columns gathered once; V = m / rho gathered rather than divided
     # per pair (divisions dominated the pair arithmetic, see terms.py).
     cols = [w.rho[:, None], w.p[:, None], w.vol[:, None], w.v_eff]
     if scene.transport_velocity:
-        dv_f = state.vt[:nf] - state.v[:nf]  # v~ - v; zero on walls, so their A vanishes
-        cols.append(jnp.concatenate([dv_f, jnp.zeros((nw, dim), dtype)]))
+        dv_all = state.vt[:nf] - state.v[:nf]  # v~ - v; zero on walls, so their A vanishes
+        dv_f = _take(dv_all, rows)
+        cols.append(jnp.concatenate([dv_all, jnp.zeros((nw, dim), dtype)]))
     if scene.artificial_viscosity:
         c_all = eos.sound_speed(scene, w.rho, params)
         cols.append(c_all[:, None])
@@ -322,7 +352,7 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
     rho_j = jnp.where(pf.mask, feats[..., 0], 1.0)  # never divide by a padded zero
     p_j, vol_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3:3 + dim]
     c = 3 + dim
-    vol_f = w.vol[:nf]
+    vol_f = _take(w.vol, rows)
 
     if scene.pressure_form == "adami":
         cons = pressure_pair(pf, m_f, rho_f, p_f, vol_f, rho_j, p_j, vol_j)
@@ -335,14 +365,14 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
         c += dim
     if scene.artificial_viscosity:
         cons = cons + artificial_viscosity_monaghan_pair(
-            pf, f.h, params.alpha, params.beta, c_all[:nf], feats[..., c], rho_f, rho_j, v_f,
-            v_j, m_j)
+            pf, f.h, params.alpha, params.beta, _take(c_all, rows), feats[..., c], rho_f, rho_j,
+            v_f, v_j, m_j)
         c += 1
     visc = None
     if scene.viscosity == "morris":
         v_jv = v_j
         if nw and scene.wall_model == "adami" and scene.wall_velocity == "mirror":
-            v_jv = _mirrored(scene, state, params, pf, v_f, v_j)
+            v_jv = _mirrored(scene, state, params, pf, v_f, v_j, rows)
         visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_jv)
     elif scene.viscosity == "strain_rate":
         eps_j = feats[..., c:c + dim * dim].reshape(feats.shape[:2] + (dim, dim))
@@ -356,7 +386,7 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
         dvtdt = jnp.sum(transport_background_pair(pf, m_f, vol_f, vol_j, params.p_background),
                         axis=1)
     else:
-        dvtdt = jnp.zeros((nf, dim), dtype)
+        dvtdt = jnp.zeros((rows[1], dim), dtype)
     if scene.wall_repulsion:
         acc = acc + wall_repulsion_pair(pf, pf.j >= nf, params.repulsion_strength,
                                         params.repulsion_radius)
@@ -420,18 +450,20 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     n, nf, dim = scene.n, scene.n_fluid, scene.dim
     nw = n - nf
     dtype = state.x.dtype
-    f = fluid_density(scene, state, nl, params, rho_start, kick=kick, v_eval=v_eval,
-                      rho_eval=rho_eval)
-    w = wall_fields(scene, state, nl, params, f)
-    eps = strain_rates(scene, f, w) if scene.viscosity == "strain_rate" else None
-    dvdt, dvtdt, cons, visc, v_j, rho_j = momentum(scene, state, params, f, w, eps)
-    dedt = energy(scene, params, f, eps, cons, visc, v_j) if scene.energy \
-        else jnp.zeros((nf,), dtype)
+    if row_blocks(scene) is None:
+        f = fluid_density(scene, state, nl, params, rho_start, kick=kick, v_eval=v_eval,
+                          rho_eval=rho_eval)
+        w = wall_fields(scene, state, nl, params, f)
+        eps = strain_rates(scene, f, w) if scene.viscosity == "strain_rate" else None
+        (dvdt, dvtdt, dedt, v_xsph_f), bits = _fluid_rates(scene, state, nl, params, f, w, eps,
+                                                           (0, nf))
+        drho = f.drho
+    else:
+        w, drho, (dvdt, dvtdt, dedt, v_xsph_f), bits = _blocked_rates(
+            scene, state, nl, params, rho_start, kick, v_eval, rho_eval)
     v_xsph = state.v_xsph
     if scene.xsph:
-        v_xsph = jnp.concatenate([xsph_velocity(f.pairs, params.xsph_eps, f.rho, f.v, f.m_j,
-                                                rho_j, v_j),
-                                  jnp.zeros((nw, dim), dtype)])
+        v_xsph = jnp.concatenate([v_xsph_f, jnp.zeros((nw, dim), dtype)])
     v_wall = wall_velocity(scene, state.kind[nf:], params)
     zw, zw1 = jnp.zeros((nw, dim), dtype), jnp.zeros((nw,), dtype)
     return State(
@@ -439,8 +471,66 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
         vt=jnp.concatenate([state.vt[:nf], v_wall]),
         rho=w.rho, p=w.p, m=state.m, kind=state.kind,
         dvdt=jnp.concatenate([dvdt, zw]), dvtdt=jnp.concatenate([dvtdt, zw]),
-        drhodt=jnp.concatenate([f.drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
+        drhodt=jnp.concatenate([drho, zw1]), e=state.e, dedt=jnp.concatenate([dedt, zw1]),
         h=state.h, v_xsph=v_xsph,
         t=state.t, step=state.step, fail_step=state.fail_step,
-        status=state.status | coincidence(scene, f, state.m[:nf], v_j, params.dt),
+        status=state.status | bits,
     )
+
+
+def _fluid_rates(scene: Scene, state: State, nl, params: Params, f: _Fluid, w: _Walls, eps,
+                 rows):
+    """Stages 4-5 of the fluid rows ``rows`` of ``f``: ``((dvdt, dvtdt, dedt, v_xsph), bits)``,
+    ``v_xsph`` ``None`` without XSPH, ``bits`` the ``coincidence`` status."""
+    dvdt, dvtdt, cons, visc, v_j, rho_j = momentum(scene, state, params, f, w, eps, rows)
+    dedt = energy(scene, params, f, eps, cons, visc, v_j) if scene.energy \
+        else jnp.zeros((rows[1],), state.x.dtype)
+    v_xsph = (xsph_velocity(f.pairs, params.xsph_eps, f.rho, f.v, f.m_j, rho_j, v_j)
+              if scene.xsph else None)
+    return (dvdt, dvtdt, dedt, v_xsph), coincidence(scene, f, _take(state.m, rows), v_j, params.dt)
+
+
+def _over_blocks(scene: Scene, fn):
+    """``fn(rows) -> (per_row, flag)`` over the fluid rows in blocks (``row_blocks``): a
+    ``lax.map``, so that one block's ``(block, K)`` pair fields are live at a time.
+
+    The last block starts at ``N_fluid - block`` (it overlaps the one before); its repeated
+    rows are dropped, so every row is computed into the result once (and its gradient
+    counted once). Returns the per-row outputs joined ``(N_fluid, ...)`` and the flags'
+    maximum.
+    """
+    b, nb = row_blocks(scene)
+    nf = scene.n_fluid
+    per_row, flag = jax.lax.map(lambda k: fn((jnp.minimum(k * b, nf - b), b)),
+                                jnp.arange(nb, dtype=jnp.int32))
+    dup = nb * b - nf
+    join = lambda a: jnp.concatenate([a[:-1].reshape((-1,) + a.shape[2:]), a[-1, dup:]])  # noqa: E731
+    return jax.tree_util.tree_map(join, per_row), jnp.max(flag)
+
+
+def _blocked_rates(scene: Scene, state: State, nl, params: Params, rho_start, kick, v_eval,
+                   rho_eval):
+    """``evaluate_rates``'s stages over blocks of fluid rows (``Scene.row_block``): stage 1 per
+    block for every fluid density and pressure, stage 2 (walls) at once, then stage 1 again
+    per block for its pairs and stages 4-5. Recomputing a block's pairs costs less than
+    carrying every row's ``(N_fluid, K)`` pair fields out of the cache (``Scene.row_block``).
+    Returns ``(walls, drho, (dvdt, dvtdt, dedt, v_xsph), bits)``."""
+    nf = scene.n_fluid
+    v_all = state.v[:nf] if v_eval is None else v_eval
+
+    def density(rows):
+        part = lambda a: None if a is None else _take(a, rows)  # noqa: E731
+        return fluid_density(scene, state, nl, params, part(rho_start), kick=kick,
+                             v_eval=part(v_eval), rho_eval=part(rho_eval), rows=rows,
+                             v_all=v_all)
+
+    def stage1(rows):
+        f = density(rows)
+        return (f.rho, f.drho, f.p), jnp.zeros((), jnp.int32)
+
+    (rho_f, drho, p_f), _ = _over_blocks(scene, stage1)
+    w = wall_fields(scene, state, nl, params, _Fluid(pairs=None, h=None, w0=None, m_j=None,
+                                                      rho=rho_f, drho=drho, p=p_f, v=v_all))
+    rates, bits = _over_blocks(scene, lambda rows: _fluid_rates(scene, state, nl, params,
+                                                               density(rows), w, None, rows))
+    return w, drho, rates, bits
