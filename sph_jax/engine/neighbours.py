@@ -12,6 +12,12 @@ Design after jax-md's ``partition.py``:
   silent truncation going unnoticed: the host driver reallocates and reruns.
 * ``update(scene, nl, x)`` reuses the list while no particle has moved more than
   ``scene.skin / 2`` since the last build (Verlet list), otherwise rebuilds.
+* Past ``core.BUILD_BLOCK_THRESHOLD`` candidate slots ``build`` runs over blocks of rows
+  (``Scene.build_block``): the same list, with one block's ``(rows, 3^dim C)`` candidate
+  fields live at a time (2026-12-21: 60-67 -> 40-48 ms at nx = 100, 215-220 -> 150-190 ms
+  at nx = 200; no gain at nx = 50; performance page, "Blocks of rows").
+* ``candidates_at(scene, x, points)``: the same 3^dim-cell candidates for any points (the
+  velocity sampler of ``analysis.interpolation``).
 
 Pairs between two wall particles are not stored for the generalized wall BC:
 its walls only need fluid neighbours (pressure / velocity extrapolation, Adami
