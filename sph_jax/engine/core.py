@@ -25,7 +25,7 @@ from ..physics.kernels import get_kernel
 from .ranges import check_params
 
 __all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "ROW_BLOCK_SLOTS",
-           "ROW_BLOCK_THRESHOLD", "BUILD_BLOCK_THRESHOLD",
+           "ROW_BLOCK_THRESHOLD", "BUILD_BLOCK_THRESHOLD", "BLOCK_MIN_ROWS",
            "Scene", "Params",
            "State", "describe_status", "first_cause", "SimulationError"]
 
@@ -93,6 +93,10 @@ COINCIDENT_FRACTION = 1e-3
 ROW_BLOCK_SLOTS = 2**17
 ROW_BLOCK_THRESHOLD = 2**18
 BUILD_BLOCK_THRESHOLD = 2**21
+# the fewest rows of a default block: the 3-D build's 2**17 / (27 x 84) = 57-row blocks ran
+# the ABC box at nx = 24 at 0.07 M particle-steps/s against 0.12 unblocked and 0.13 in
+# 256-row blocks (performance page)
+BLOCK_MIN_ROWS = 256
 
 
 # the bits the host driver mends by growing buffers (and rerunning the chunk)
@@ -447,11 +451,12 @@ class Scene:
 
 def _block(choice, rows, slots_per_row, threshold):
     """Rows per block (``Scene.row_block`` / ``build_block``): ``choice``, or with ``None``
-    ``ROW_BLOCK_SLOTS`` slots' worth once the rows hold more than ``threshold`` slots;
-    ``None`` for all ``rows`` at once."""
+    ``ROW_BLOCK_SLOTS`` slots' worth (at least ``BLOCK_MIN_ROWS`` rows) once the rows hold
+    more than ``threshold`` slots; ``None`` for all ``rows`` at once."""
     b = choice
     if b is None:
-        b = max(1, ROW_BLOCK_SLOTS // slots_per_row) if rows * slots_per_row > threshold else 0
+        b = max(BLOCK_MIN_ROWS, ROW_BLOCK_SLOTS // slots_per_row) \
+            if rows * slots_per_row > threshold else 0
     return None if b == 0 or b >= rows else b
 
 
