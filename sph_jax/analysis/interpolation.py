@@ -37,11 +37,12 @@ import jax
 import jax.numpy as jnp
 
 from ..engine.core import Params, Scene, State
-from ..engine.neighbours import candidates_at, displacement
+from ..engine.neighbours import candidates_at, displacement, gather
 from ..engine.rates import SHEPARD_FLOOR, wall_box, wall_velocity
 from ..engine.validation import check_params, check_shapes
 from ..physics.boundary import linear_wall_velocity, no_slip_velocity, wall_surface
 from ..physics.kernels import get_kernel
+from ..physics.terms import wall_pair_geometry
 
 __all__ = ["sample_velocity", "mirrored_wall_velocity", "extend_walls", "sampler",
            "SAMPLING_ORDERS", "SEARCHES"]
@@ -68,19 +69,6 @@ def _reach(scene: Scene, state: State, params: Params, points, n: int, search: s
     return jnp.where(cand < n, cand, n), within & ~overflow
 
 
-def _gather(values, idx):
-    """values ``(n, ...)`` at ``idx`` ``(M, K)``; the sentinel ``n`` reads zeros."""
-    pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
-    return pad[idx]
-
-
-def _norm(d):
-    """|d| over the last axis with a zero gradient at d = 0 (no NaN)."""
-    r2 = jnp.sum(d * d, -1)
-    ok = r2 > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 0.0)
-
-
 def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="linear",
                            search="grid"):
     """``(N, dim)`` velocities: fluid as is, dummy walls the fluid's field continued through
@@ -104,9 +92,9 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
         return jnp.concatenate([state.v[:nf], wall_velocity(scene, state.kind[nf:], params)])
     xw = state.x[nf:]
     j, ok = _reach(scene, state, params, xw, nf, search)
-    d_wf = displacement(scene, _gather(state.x[:nf], j), xw[:, None])  # fluid - wall (Nw, K, dim)
-    w = jnp.where(j < nf, kern.w(_norm(d_wf), params.h, scene.dim), 0.0)
-    wv = jnp.einsum("wk,wkd->wd", w, _gather(state.v[:nf], j))
+    d_wf = displacement(scene, gather(state.x[:nf], j), xw[:, None])  # fluid - wall (Nw, K, dim)
+    w = wall_pair_geometry(kern, scene.dim, params.h, j, d_wf, nf).w  # masked to j < nf
+    wv = jnp.einsum("wk,wkd->wd", w, gather(state.v[:nf], j))
     vw = wall_velocity(scene, state.kind[nf:], params)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form == "linear":
@@ -151,10 +139,10 @@ def sample_velocity(scene: Scene, state: State, params: Params, points, *, walls
         if walls and not extended else state.v
     n = scene.n if walls else scene.n_fluid
     j, ok = _reach(scene, state, params, points, n, search)
-    d = displacement(scene, _gather(state.x[:n], j), points[:, None])  # x_j - x (M, K, dim)
-    vol = _gather(state.m[:n] / state.rho[:n], j)  # sentinel slots: zero volume
-    w = kern.w(_norm(d), params.h, scene.dim) * vol
-    v_j = _gather(v[:n], j)
+    d = displacement(scene, gather(state.x[:n], j), points[:, None])  # x_j - x (M, K, dim)
+    vol = gather(state.m[:n] / state.rho[:n], j)
+    w = wall_pair_geometry(kern, scene.dim, params.h, j, d, n).w * vol  # masked to j < n
+    v_j = gather(v[:n], j)
     if order == 0:
         out = jnp.einsum("mk,mkd->md", w, v_j) / jnp.maximum(w.sum(1), 1e-30)[:, None]
     else:

@@ -164,7 +164,7 @@ class Scene:
         ``State`` rows are not the same particle from frame to frame. Off by
         default: on 2 CPU cores memory order made no difference up to nx = 200 and
         the reordering cost 4-14 % (neighbours.py profile note).
-      row_block: fluid rows per block of the force evaluation (``rates.row_blocks``):
+      row_block: fluid rows per block of the force evaluation (``neighbours.map_row_blocks``):
         ``None`` (default) blocks of ``ROW_BLOCK_SLOTS / neighbour_capacity`` rows once
         the fluid has more than ``ROW_BLOCK_THRESHOLD`` neighbour slots, ``0`` never, ``b``
         blocks of ``b`` rows. A block's stages run over its ``(b, K)`` pair fields alone,

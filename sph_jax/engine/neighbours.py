@@ -87,7 +87,7 @@ from jax import Array
 from .core import Scene, Status
 
 __all__ = ["NeighbourList", "allocate", "build", "update", "update_sorted", "build_sorted",
-           "needs_rebuild", "candidates_at", "build_blocks",
+           "needs_rebuild", "candidates_at", "gather", "take_rows", "map_row_blocks",
            "cell_order", "permute_rows", "cell_counts", "brute_force_counts",
            "brute_force_pairs", "displacement"]
 
@@ -192,18 +192,45 @@ def candidates_at(scene: Scene, x: Array, points: Array):
     return _stencil(scene, table, points), table.overflow
 
 
-def build_blocks(scene: Scene):
-    """``(rows, n_blocks)`` of the neighbour build (``Scene.build_block``), or ``None`` for
-    every row at once."""
-    b = scene.build_row_block
-    return None if b is None else (b, -(-scene.n // b))
+def gather(values: Array, idx: Array) -> Array:
+    """``values`` ``(N, ...)`` at neighbour indices ``idx`` (any shape); the sentinel ``N``
+    reads zeros."""
+    pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
+    return pad[idx]
 
 
-def _row_pairs(scene: Scene, x: Array, table: _CellTable, lo, size: int):
-    """Candidates ``(size, 3^dim C)`` of rows ``lo .. lo + size`` and which are pairs: within
+def take_rows(values: Array, rows) -> Array:
+    """Rows ``rows = (lo, size)`` of ``values`` ``(N, ...)``: a static slice, or a dynamic one
+    when ``lo`` is traced (a block of ``map_row_blocks``)."""
+    lo, size = rows
+    if isinstance(lo, int):
+        return values[lo:lo + size]
+    return jax.lax.dynamic_slice_in_dim(values, lo, size)
+
+
+def map_row_blocks(fn, n_rows: int, block: int):
+    """``fn(rows) -> (per_row, extra)`` over rows ``0 .. n_rows`` in blocks of ``block``
+    (``rows = (lo, block)``, ``lo`` traced): a ``lax.map``, so that one block's fields are
+    live at a time (``Scene.row_block`` / ``build_block``).
+
+    The last block starts at ``n_rows - block`` (it overlaps the one before); its repeated
+    rows are dropped, so every row enters the result once (and its gradient is counted
+    once). Returns ``per_row`` joined ``(n_rows, ...)`` and ``extra`` stacked per block.
+    """
+    nb = -(-n_rows // block)
+    per_row, extra = jax.lax.map(lambda q: fn((jnp.minimum(q * block, n_rows - block), block)),
+                                 jnp.arange(nb, dtype=jnp.int32))
+    dup = nb * block - n_rows
+    join = lambda a: jnp.concatenate([a[:-1].reshape((-1,) + a.shape[2:]), a[-1, dup:]])  # noqa: E731
+    return jax.tree_util.tree_map(join, per_row), extra
+
+
+def _row_pairs(scene: Scene, x: Array, table: _CellTable, rows):
+    """Candidates ``(size, 3^dim C)`` of rows ``rows = (lo, size)`` and which are pairs: within
     the cut-off, no self, no wall-wall pairs unless the scene keeps them."""
     n = x.shape[0]
-    xi = x[lo:lo + size] if isinstance(lo, int) else jax.lax.dynamic_slice_in_dim(x, lo, size)
+    lo, size = rows
+    xi = take_rows(x, rows)
     cand = _stencil(scene, table, xi)
     d = displacement(scene, xi[:, None, :], x[jnp.clip(cand, 0, n - 1)])
     r2 = jnp.sum(d * d, axis=-1)
@@ -228,17 +255,12 @@ def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourLis
         raise ValueError(f"n_particles x neighbour_capacity must be < 2**31 for the int32 "
                          f"neighbour list, got {n} x {k} = {n * k}")
     table = _cell_table(scene, x)
-    blocks = build_blocks(scene)
-    if blocks is None:
-        idx, counts = _pack(scene, *_row_pairs(scene, x, table, 0, n))
+    block = scene.build_row_block
+    if block is None:
+        idx, counts = _pack(scene, *_row_pairs(scene, x, table, (0, n)))
     else:
-        b, nb = blocks
-        idx, counts = jax.lax.map(
-            lambda q: _pack(scene, *_row_pairs(scene, x, table, jnp.minimum(q * b, n - b), b)),
-            jnp.arange(nb, dtype=jnp.int32))
-        dup = nb * b - n
-        idx = jnp.concatenate([idx[:-1].reshape(-1, k), idx[-1, dup:]])
-        counts = jnp.concatenate([counts[:-1].reshape(-1), counts[-1, dup:]])
+        (idx, counts), _ = map_row_blocks(
+            lambda rows: (_pack(scene, *_row_pairs(scene, x, table, rows)), None), n, block)
     status = (jnp.where(jnp.max(counts) > k, int(Status.NEIGHBOUR_OVERFLOW), 0)
               | jnp.where(table.overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
     nb0 = jnp.zeros((), jnp.int32) if n_builds is None else n_builds

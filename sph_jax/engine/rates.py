@@ -11,7 +11,6 @@ summed density and strain rate for the thesis's virtual particles).
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 
 from ..physics import eos
@@ -57,7 +56,7 @@ from . import neighbours as nbl
 from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "wall_box", "coincidence", "row_blocks", "SHEPARD_FLOOR"]
+           "wall_velocity", "wall_box", "coincidence", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -117,26 +116,8 @@ def _density_diffusion(scene: Scene, state: State, params: Params, pf, h, m_j, r
                                   rho_j, jnp.where(fluid, m_j / rho_j, 0.0), hydro)
 
 
-def _gather(values, idx):
-    """values ``(N, ...)`` gathered at ``idx`` ``(T, K)``; sentinel slots read zeros."""
-    pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
-    return pad[idx]
-
-
-def _take(values, rows):
-    """The target rows ``rows = (lo, size)`` of ``values`` ``(N, ...)``: a static slice, or a
-    dynamic one when ``lo`` is traced (a block of ``row_blocks``)."""
-    lo, size = rows
-    if isinstance(lo, int):
-        return values[lo:lo + size]
-    return jax.lax.dynamic_slice_in_dim(values, lo, size)
-
-
-def row_blocks(scene: Scene):
-    """``(block, n_blocks)`` of the fluid rows' evaluation (``Scene.row_block``), or ``None``
-    for all fluid rows at once."""
-    b = scene.fluid_row_block
-    return None if b is None else (b, -(-scene.n_fluid // b))
+_gather = nbl.gather
+_take = nbl.take_rows
 
 
 def _rows(scene: Scene, kern, state: State, params: Params, nl, rows, gradients: bool):
@@ -450,7 +431,7 @@ def evaluate_rates(scene: Scene, state: State, nl, params: Params, rho_start=Non
     n, nf, dim = scene.n, scene.n_fluid, scene.dim
     nw = n - nf
     dtype = state.x.dtype
-    if row_blocks(scene) is None:
+    if scene.fluid_row_block is None:
         f = fluid_density(scene, state, nl, params, rho_start, kick=kick, v_eval=v_eval,
                           rho_eval=rho_eval)
         w = wall_fields(scene, state, nl, params, f)
@@ -490,24 +471,6 @@ def _fluid_rates(scene: Scene, state: State, nl, params: Params, f: _Fluid, w: _
     return (dvdt, dvtdt, dedt, v_xsph), coincidence(scene, f, _take(state.m, rows), v_j, params.dt)
 
 
-def _over_blocks(scene: Scene, fn):
-    """``fn(rows) -> (per_row, flag)`` over the fluid rows in blocks (``row_blocks``): a
-    ``lax.map``, so that one block's ``(block, K)`` pair fields are live at a time.
-
-    The last block starts at ``N_fluid - block`` (it overlaps the one before); its repeated
-    rows are dropped, so every row is computed into the result once (and its gradient
-    counted once). Returns the per-row outputs joined ``(N_fluid, ...)`` and the flags'
-    maximum.
-    """
-    b, nb = row_blocks(scene)
-    nf = scene.n_fluid
-    per_row, flag = jax.lax.map(lambda k: fn((jnp.minimum(k * b, nf - b), b)),
-                                jnp.arange(nb, dtype=jnp.int32))
-    dup = nb * b - nf
-    join = lambda a: jnp.concatenate([a[:-1].reshape((-1,) + a.shape[2:]), a[-1, dup:]])  # noqa: E731
-    return jax.tree_util.tree_map(join, per_row), jnp.max(flag)
-
-
 def _blocked_rates(scene: Scene, state: State, nl, params: Params, rho_start, kick, v_eval,
                    rho_eval):
     """``evaluate_rates``'s stages over blocks of fluid rows (``Scene.row_block``): stage 1 per
@@ -526,11 +489,13 @@ def _blocked_rates(scene: Scene, state: State, nl, params: Params, rho_start, ki
 
     def stage1(rows):
         f = density(rows)
-        return (f.rho, f.drho, f.p), jnp.zeros((), jnp.int32)
+        return (f.rho, f.drho, f.p), None
 
-    (rho_f, drho, p_f), _ = _over_blocks(scene, stage1)
+    block = scene.fluid_row_block
+    (rho_f, drho, p_f), _ = nbl.map_row_blocks(stage1, nf, block)
     w = wall_fields(scene, state, nl, params, _Fluid(pairs=None, h=None, w0=None, m_j=None,
                                                       rho=rho_f, drho=drho, p=p_f, v=v_all))
-    rates, bits = _over_blocks(scene, lambda rows: _fluid_rates(scene, state, nl, params,
-                                                               density(rows), w, None, rows))
-    return w, drho, rates, bits
+    rates, bits = nbl.map_row_blocks(
+        lambda rows: _fluid_rates(scene, state, nl, params, density(rows), w, None, rows), nf,
+        block)
+    return w, drho, rates, jnp.max(bits)
