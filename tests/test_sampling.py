@@ -107,7 +107,7 @@ def test_grid_sampler_equals_the_all_particle_sums():
             scene, s, p, form=form, search=search))(state, params) for search in ("grid", "all"))
         np.testing.assert_allclose(np.asarray(g), np.asarray(a), atol=2e-6, rtol=0)
 
-    for dim, nx in ((2, 16), (3, 10)):
+    for dim, nx in ((2, 16), (3, 16)):  # 3^dim C below N: the grid's own path
         sc, st, pr = periodic.setup(periodic.abc_flow if dim == 3 else periodic.taylor_green_2d,
                                     dim=dim, nx=nx, nu=0.1, perturbation=0.2)
         pts = rng.uniform(-0.1, 1.1, (100, dim))  # beyond the faces: minimum images
@@ -135,3 +135,16 @@ def test_grid_sampler_is_nan_when_the_grid_cannot_hold_every_particle_in_reach()
                                                          params.h.dtype))
     assert np.all(np.isnan(sample(scene, far)))
     assert np.all(np.isfinite(sample(scene, far, "all")))
+
+
+def test_a_stencil_no_smaller_than_every_particle_sums_over_all_of_them():
+    """A coarse grid (the 3-D box at nx = 10: 3^3 cells of 74, 1998 stencil slots for 1000
+    particles) gains nothing from the cells: the sampler sums over every particle, so it
+    stays exact even with an h past the grid's cut-off, where the grid's own path is NaN."""
+    sc, st, pr = periodic.setup(periodic.abc_flow, dim=3, nx=10, nu=0.1, perturbation=0.2)
+    assert 27 * sc.cell_capacity >= sc.n
+    pts = np.random.default_rng(5).uniform(0.0, 1.0, (50, 3))
+    far = eqx.tree_at(lambda p: p.h, pr, jnp.asarray(1.2 * sc.cutoff / sc.support, pr.h.dtype))
+    grid, every = _grid_and_all(sc, st, far, pts, walls=False, order=1)
+    assert np.all(np.isfinite(grid))
+    np.testing.assert_allclose(grid, every, atol=1e-6, rtol=0)

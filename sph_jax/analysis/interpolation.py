@@ -22,7 +22,9 @@ The sums run over the particles of the 3^dim grid cells around each point
 (``neighbours.candidates_at``, ``search="grid"``): 9 C candidates instead of all N. At the
 cavity's nx = 50 (N = 3364, C = 36, a developed flow) a frame's 512-point quadratic fit
 takes 16 ms against 194 ms over all particles (2026-12-21). ``search="all"`` sums over
-every particle (the reference the tests compare with). A grid cell that holds more
+every particle (the reference the tests compare with), as does a grid whose stencil holds no
+fewer slots than particles (3^dim C >= N: the lid-driven cube at nx = 8, where the cube job's
+test ran in 46 s instead of 96). A grid cell that holds more
 particles than ``Scene.cell_capacity``, or an ``h`` past the grid's reach
 (``support h > Scene.cutoff``), would drop particles: the samples are
 then NaN instead of silently short.
@@ -55,13 +57,15 @@ def _reach(scene: Scene, state: State, params: Params, points, n: int, search: s
     """The particles ``0..n-1`` that can lie within the kernel's reach of ``points`` ``(M, dim)``.
 
     Returns ``(j, ok)``: ``j`` ``(M, K)`` int32 indices with sentinel ``n`` (``K = n`` for
-    ``search="all"``, ``3^dim C`` for ``"grid"``), and ``ok``, a bool scalar, False when the
-    grid cannot hold every particle in reach (a cell overflow, or ``support h`` past
-    ``Scene.cutoff``).
+    ``search="all"``, ``3^dim C`` for ``"grid"``, or ``n`` where that is no fewer), and
+    ``ok``, a bool scalar, False when the grid cannot hold every particle in reach (a cell
+    overflow, or ``support h`` past ``Scene.cutoff``).
     """
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {SEARCHES}, got search={search!r}")
-    if search == "all":
+    # a stencil of at least n slots (a coarse grid: the lid-driven cube at nx = 8 has 3^3 cells
+    # of 274) holds no fewer candidates than all n particles, so it sums over all of them
+    if search == "all" or 3**scene.dim * scene.cell_capacity >= n:
         return jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32), (points.shape[0], n)), \
             jnp.ones((), bool)
     cand, overflow = candidates_at(scene, state.x, points)  # sentinel scene.n
