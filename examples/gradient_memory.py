@@ -19,7 +19,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nx", type=int, default=30)
     ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--checkpoint", default="nested", choices=["nested", "step", "none"])
+    ap.add_argument("--checkpoint", default="nested", choices=["nested", "step", "adjoint", "none"])
     ap.add_argument("--x64", action="store_true")
     a = ap.parse_args()
     jax.config.update("jax_enable_x64", a.x64)

@@ -13,6 +13,8 @@ from sph_jax.analysis.gradients import checked, direction, taylor_test
 from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_min
 from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
+from sph_jax.engine.rollouts import carry_storage, initialise
+from sph_jax.engine.step import make_step
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 
@@ -67,6 +69,41 @@ def test_nested_and_step_checkpointing_give_the_plain_gradient(problem):
     for g in grads[1:]:
         for a, b in zip(jax.tree_util.tree_leaves(grads[0]), jax.tree_util.tree_leaves(g)):
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-11, atol=1e-14)
+
+
+def test_the_adjoint_gives_the_plain_gradient_across_neighbour_rebuilds(problem):
+    """``checkpoint="adjoint"`` stores each step's carry without its neighbour indices and
+    rebuilds the list in the reverse pass where the forward pass had: with a skin of 2 % of
+    the default (and the grid's own cut-off, no room for h) the list is rebuilt 9 times in 30
+    steps and its pairs change 3 times; walking back from the end, every step gets the very
+    list it had going forward, and every gradient leaf equals the one of plain reverse mode
+    (which stores everything)."""
+    ref = problem[3]
+    scene, state, params = cavity.setup(re=100.0, nx=10)
+    small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
+    step, carry = make_step(small), initialise(small, state, params)
+    carries = []
+    for _ in range(30):
+        carries.append(carry)
+        carry = step(carry, params)
+    assert int(carry[0].status) == 0 and int(carry[1].n_builds) >= 5
+    assert not np.array_equal(np.asarray(carry[1].idx), np.asarray(carries[0][1].idx))
+    storage = carry_storage(small)
+    load = jax.jit(lambda stored, cache: storage.load(stored, cache))
+    cache = storage.start(carry)
+    for c in reversed(carries):
+        (_, nl), cache = load(storage.store(c), cache)
+        np.testing.assert_array_equal(np.asarray(nl.idx), np.asarray(c[1].idx))
+
+    def f(p, ck):
+        s, _ = sph_jax.simulate(small, state, p, 30, checkpoint=ck)
+        return checked(centreline_error(small, s, p, ref), s)
+
+    plain, adjoint = (jax.jit(jax.grad(lambda p, ck=ck: f(p, ck)))(params)
+                      for ck in (False, "adjoint"))
+    for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(adjoint)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-10, atol=1e-14)
+    assert abs(float(plain.h)) > 0
 
 
 def test_bad_checkpoint_option():

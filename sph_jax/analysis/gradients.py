@@ -23,9 +23,10 @@ Which mode, and how far (measured on the nx = 10 cavity at Re = 100, float64,
 * A handful of parameters: forward mode (``jax.jvp`` / ``jax.jacfwd``), one
   pass per direction, no stored trajectory, the same cost as ~2 forward runs.
 * Many parameters or a vector-valued calibration: reverse mode
-  (``jax.grad``) with ``simulate(..., checkpoint="nested")``: 2000 steps at
-  nx = 30 in float32 peak at 1.2 GB (``"step"`` 1.6 GB, none 23 GB) and cost
-  5x a forward run.
+  (``jax.grad``) with ``simulate(..., checkpoint="adjoint")``: 2000 steps at
+  nx = 30 in float32 peak at 1.3 GB (``"nested"`` 1.3-1.4 GB, ``"step"`` 2.3 GB,
+  none 23 GB) and cost 5.7x a forward run (``"step"`` 6.1x, ``"nested"`` 7.0x;
+  ``examples/gradient_cost.py``, 2026-12-21).
 * Horizon: SPH particle motion is chaotic. The tangent d x / d log p grows like
   exp(lambda t) with lambda ~ 2-3 U/L here (max |dx/dlog h| / dx = 0.6 after
   200 steps = 0.4 L/U, 130 after 2 L/U, 9e3 after 4 L/U, 3e8 after 8 L/U).

@@ -16,10 +16,12 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
@@ -28,7 +30,8 @@ from .rates import evaluate_rates
 from .step import make_step, param_bits
 from .validation import check_rollout
 
-__all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps", "CHECKPOINTS"]
+__all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps",
+           "adjoint_scan_steps", "carry_storage", "CarryStorage", "FULL_CARRY", "CHECKPOINTS"]
 
 
 def initialise(scene: Scene, state: State, params: Params):
@@ -77,12 +80,17 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
         multiple); ``None`` saves nothing.
       save_fn: ``f(state) -> pytree`` stored per frame (default: the whole state).
       checkpoint: memory of reverse mode. ``False`` / ``None``: store every step's
-        residuals (fastest, memory O(n_steps x step)); ``True`` / ``"step"``:
+        residuals (memory O(n_steps x step), ~11 MB a step at nx = 30, and on XLA:CPU
+        the slowest: 19x a forward run over 200 steps there); ``True`` / ``"step"``:
         ``jax.checkpoint`` on the step (stores one carry per step, recomputes the
         step's internals); ``"nested"``: additionally a two-level scan of
         ~sqrt(n_steps) checkpointed chunks (stores ~2 sqrt(n_steps) carries,
-        about one more forward pass of work). Forward mode (``jax.jvp``) needs
-        none of them. Frames (``save_every``) use the per-step choice only.
+        about one more forward pass of work); ``"adjoint"``: ``adjoint_scan_steps``, the
+        reverse pass written out, storing each step's carry without its neighbour
+        indices (``carry_storage``): the work of ``"step"`` in about the memory of
+        ``"nested"`` (2000 steps at nx = 30: 1.3 GB; ``"step"`` 2.3 GB), reverse mode
+        only. Forward mode (``jax.jvp``) needs none of them. Frames (``save_every``) use
+        the per-step choice only (``"adjoint"`` is then ``"step"``).
       fresh: re-evaluate densities and rates at the start (needed when ``state``
         was made by hand or ``params`` changed); keep True unless continuing.
 
@@ -101,13 +109,17 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
                                              "checkpoint", "fresh"))
 def _simulate(scene, state, params, n_steps, *, save_every, save_fn, checkpoint, fresh):
     step = make_step(scene)
-    if checkpoint:
+    adjoint = checkpoint == "adjoint" and save_every is None
+    if checkpoint and not adjoint:  # the adjoint's VJPs recompute one step each
         step = jax.checkpoint(step)
     if fresh:
         carry = initialise(scene, state, params)
     else:
         carry = (state, nbl.build(scene, state.x))
 
+    if adjoint:
+        (final, _), _ = adjoint_scan_steps(step, carry, params, n_steps, carry_storage(scene))
+        return final, None
     if checkpoint == "nested" and save_every is None:
         (final, _), _ = nested_scan_steps(lambda c: step(c, params), carry, n_steps)
         return final, None
@@ -116,7 +128,111 @@ def _simulate(scene, state, params, n_steps, *, save_every, save_fn, checkpoint,
     return final, frames
 
 
-CHECKPOINTS = (False, True, None, "step", "nested")
+CHECKPOINTS = (False, True, None, "step", "nested", "adjoint")
+
+
+class CarryStorage(NamedTuple):
+    """What ``adjoint_scan_steps`` stores of each step's carry, and how it gets it back:
+    ``store(carry) -> stored``; ``load(stored, cache) -> (carry, cache)``, run from the last
+    step to the first; ``start(final_carry) -> cache``."""
+
+    store: Callable
+    load: Callable
+    start: Callable
+
+
+FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache: (s, cache),
+                          start=lambda final: None)
+
+
+def carry_storage(scene: Scene) -> CarryStorage:
+    """``CarryStorage`` of a ``(State, NeighbourList)`` carry without its neighbour indices,
+    most of a stored carry (K = 65 slots against ~20 state values per particle in the cavity).
+
+    A Verlet list is ``neighbours.build`` of its own ``x_ref``, so the reverse pass carries
+    the list it is at and rebuilds it from the stored ``x_ref`` where the stored ``n_builds``
+    says the forward pass had rebuilt: as often as forward. A rebuilt list is the same list
+    (the same function of the same positions), up to a pair at the cut-off, which the
+    Verlet skin keeps beyond the kernel's support. Scenes that reorder their rows at a build
+    (``Scene.sort_by_cell``) store the whole carry.
+    """
+    if scene.sort_by_cell:
+        return FULL_CARRY
+
+    def store(c):
+        state, nl = c
+        return state, (nl.x_ref, nl.status, nl.n_builds)
+
+    def load(stored, nl):
+        state, (x_ref, status, n_builds) = stored
+        idx = jax.lax.cond(n_builds != nl.n_builds, lambda: nbl.build(scene, x_ref).idx,
+                           lambda: nl.idx)
+        return (state, nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status,
+                                         n_builds=n_builds)), \
+            nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
+
+    return CarryStorage(store=store, load=load, start=lambda final: final[1])
+
+
+def _inexact(x) -> bool:
+    return jnp.issubdtype(jnp.result_type(x), jnp.inexact)
+
+
+def _float_part(ct, like):
+    """The cotangent leaves of ``ct`` whose primal leaves in ``like`` are floating (a list)."""
+    return [c for c, x in zip(jax.tree_util.tree_leaves(ct), jax.tree_util.tree_leaves(like))
+            if _inexact(x)]
+
+
+def _full_cotangent(floats, like):
+    """``floats`` (``_float_part``) back into the structure of ``like``, float0 zeros for its
+    integer leaves."""
+    leaves, tree = jax.tree_util.tree_flatten(like)
+    it = iter(floats)
+    return tree.unflatten([next(it) if _inexact(x) else np.zeros(np.shape(x), jax.dtypes.float0)
+                           for x in leaves])
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 3, 4))
+def adjoint_scan_steps(step, carry, params, n_steps: int, storage=FULL_CARRY):
+    """``carry = step(carry, params)`` ``n_steps`` times, with a hand-written reverse pass.
+
+    The forward scan stores every step's input carry (``storage``, a ``CarryStorage``: all
+    of it, or ``carry_storage(scene)``'s less); the backward scan runs, from the last step to the
+    first, one ``jax.vjp`` of ``step`` at its stored carry: the step recomputed and
+    transposed, as ``jax.checkpoint`` on the step does, without the extra work JAX's own
+    transpose of a checkpointed scan adds (2026-12-21, nx = 30: a step's VJP 2.7-3.5 ms, one
+    step of that transpose 4.9-6.5 ms, against a 1.0-1.3 ms forward step;
+    ``examples/gradient_cost.py``). Reverse mode only (a ``custom_vjp``: no ``jax.jvp``).
+    Returns ``(final_carry, None)``.
+    """
+    return jax.lax.scan(lambda c, _: (step(c, params), None), carry, None, length=n_steps)[0], None
+
+
+def _adjoint_fwd(step, carry, params, n_steps, storage):
+    final, stored = jax.lax.scan(lambda c, _: (step(c, params), storage.store(c)), carry, None,
+                                 length=n_steps)
+    return (final, None), (stored, params, final)
+
+
+def _adjoint_bwd(step, n_steps, storage, res, ct):
+    stored, params, final = res
+    ct_final, _ = ct
+
+    def back(acc, s):
+        ct_c, ct_p, cache = acc
+        c_in, cache = storage.load(s, cache)
+        out, vjp = jax.vjp(step, c_in, params)
+        g_c, g_p = vjp(_full_cotangent(ct_c, out))
+        return (_float_part(g_c, c_in), jax.tree_util.tree_map(jnp.add, ct_p, g_p), cache), None
+
+    zero_p = jax.tree_util.tree_map(jnp.zeros_like, params)
+    (ct_c, ct_p, _), _ = jax.lax.scan(
+        back, (_float_part(ct_final, final), zero_p, storage.start(final)), stored, reverse=True)
+    return _full_cotangent(ct_c, final), ct_p
+
+
+adjoint_scan_steps.defvjp(_adjoint_fwd, _adjoint_bwd)
 
 
 def nested_scan_steps(step, carry, n_steps: int):
