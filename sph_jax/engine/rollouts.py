@@ -167,9 +167,8 @@ def carry_storage(scene: Scene) -> CarryStorage:
         state, (x_ref, status, n_builds) = stored
         idx = jax.lax.cond(n_builds != nl.n_builds, lambda: nbl.build(scene, x_ref).idx,
                            lambda: nl.idx)
-        return (state, nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status,
-                                         n_builds=n_builds)), \
-            nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
+        nl = nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
+        return (state, nl), nl
 
     return CarryStorage(store=store, load=load, start=lambda final: final[1])
 
@@ -200,10 +199,10 @@ def adjoint_scan_steps(step, carry, params, n_steps: int, storage=FULL_CARRY):
     The forward scan stores every step's input carry (``storage``, a ``CarryStorage``: all
     of it, or ``carry_storage(scene)``'s less); the backward scan runs, from the last step to the
     first, one ``jax.vjp`` of ``step`` at its stored carry: the step recomputed and
-    transposed, as ``jax.checkpoint`` on the step does, without the extra work JAX's own
-    transpose of a checkpointed scan adds (2026-12-21, nx = 30: a step's VJP 2.7-3.5 ms, one
-    step of that transpose 4.9-6.5 ms, against a 1.0-1.3 ms forward step;
-    ``examples/gradient_cost.py``). Reverse mode only (a ``custom_vjp``: no ``jax.jvp``).
+    transposed, the work of ``jax.checkpoint`` on the step; what it gains is what it need
+    not store (2026-12-21, nx = 30, ``examples/gradient_cost.py``: 5.7x the forward time
+    against 6.1x for ``"step"``, at 1.32 GB against 2.3 GB over 2000 steps). Reverse mode
+    only (a ``custom_vjp``: no ``jax.jvp``).
     Returns ``(final_carry, None)``.
     """
     return jax.lax.scan(lambda c, _: (step(c, params), None), carry, None, length=n_steps)[0], None
