@@ -40,6 +40,33 @@ def test_the_sink_gets_every_frame_and_energy_and_keep_trims_memory():
     assert len(res.frames) == 3  # keep: the last 25 dt (frames at 180, 190, 200)
 
 
+def test_a_run_compiles_one_chunk_program_and_gives_the_steps_of_simulate():
+    """Every chunk of a run (its first, its shorter last) is one program of ``chunk_steps``
+    steps with a dynamic count; the states are those of ``simulate``'s own scans, bit for bit,
+    and the frames past a short chunk's last one are its final state again."""
+    from sph_jax.engine import rollouts
+
+    scene, state, params = cavity.setup(re=100.0, nx=8)
+    start = rollouts.initialised(scene, state, params)
+    size = rollouts._advance_chunk._cache_size()
+    for n in (50, 17, 0):
+        out, _ = rollouts.advance_chunk(scene, start, params, n, length=50)
+        ref, _ = sph_jax.simulate(scene, start, params, n, fresh=False)
+        np.testing.assert_array_equal(np.asarray(out.x), np.asarray(ref.x))
+        assert int(out.step) == n
+    assert rollouts._advance_chunk._cache_size() == size + 1  # one program for the three counts
+    out, frames = rollouts.advance_chunk(scene, start, params, 20, length=50, save_every=10)
+    assert frames.x.shape[0] == 5 and list(np.asarray(frames.step)) == [10, 20, 20, 20, 20]
+    np.testing.assert_array_equal(np.asarray(frames.x[-1]), np.asarray(out.x))
+    with pytest.raises(ValueError, match="n must be in"):
+        rollouts.advance_chunk(scene, start, params, 51, length=50)
+    # a run whose last chunk is shorter: its steps and its start are simulate's
+    res = sph_jax.run(scene, state, params, n_steps=130, chunk_steps=50, progress=False)
+    ref, _ = sph_jax.simulate(scene, state, params, 130)
+    assert res.n_steps == 130
+    np.testing.assert_allclose(np.asarray(res.state.x), np.asarray(ref.x), rtol=0, atol=1e-12)
+
+
 def test_buffers_that_still_overflow_fail_with_the_bits_set():
     scene, state, params = cavity.setup(re=100.0, nx=8)
     # buffers exactly as full as the start needs: the first distortion of the lattice overflows

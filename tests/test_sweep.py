@@ -67,9 +67,13 @@ def test_run_sweep_mixed_reynolds_stops_members_at_their_own_times():
     scene, state, members = _members()
     res = run_sweep(scene, state, stack_params(members[:2]), t_end=[0.004, 0.02],
                     chunk_steps=50, progress=False)
-    t = [x["t"] for x in res.members]
-    assert abs(t[0] - 0.004) < 2 * float(members[0].dt) * 50
-    assert t[1] >= 0.02 - 1e-9 and not any(x["failed"] for x in res.members)
+    assert not any(x["failed"] for x in res.members)
+    for m, p, t_end in zip(res.members, members[:2], (0.004, 0.02)):
+        # each member stops at the first step at or past its own end time, not at the end
+        # of the chunk the later member needs (the chunks of 50 steps overshot by up to 49)
+        n = int(np.ceil(t_end / float(p.dt) - 1e-9))
+        assert m["n_steps"] == n and m["t"] == pytest.approx(n * float(p.dt), rel=1e-12), m
+        assert n % 50, "a member whose end is not on a chunk boundary"
 
 
 _TWO_DEVICES = r"""

@@ -1,11 +1,15 @@
 """The host loop: one rollout or a batch of them, in chunks, to an end time or a steady state.
 
-``drive`` is the only host loop of the package; ``run`` (one member, ``simulate``) and
-``run_sweep`` (a batch, ``engine.batch.sweep``) are thin wrappers that say how a chunk is
-advanced. Per chunk it
+``drive`` is the only host loop of the package; ``run`` (one member,
+``engine.rollouts.advance_chunk``) and ``run_sweep`` (a batch, ``engine.batch.sweep``) are
+thin wrappers that say how a chunk is advanced. Per chunk it
 
-1. advances every active member by the same number of steps (cut to what the member with
-   the most steps left still needs),
+1. advances every active member by its own number of steps: ``chunk_steps``, or what it
+   still needs to its end time (none runs past it). The count is traced, so that every
+   chunk is one compiled program: a run compiles its start (``rollouts.initialised``) and
+   one chunk, where a static count compiled a first chunk with its start, the chunks after
+   it and a shorter last one (three programs: the suite's cavity runs spent half their time
+   compiling),
 2. on a buffer overflow (``core.OVERFLOW``) of a member that has no other problem, grows
    the buffers (``engine.capacity.grow_buffers``) and reruns the chunk from its start
    states (a recompile); a member with any other status bit has failed: it is frozen at its
@@ -164,21 +168,25 @@ class _Track:
             self.steady, self.message = True, v.message()
 
 
-def _member_frames(host, m) -> list:
-    """Member ``m``'s good frames of a chunk (``host``: ``(n_frames, B, ...)`` on the host)."""
+def _member_frames(host, m, n_frames) -> list:
+    """Member ``m``'s good frames of a chunk, of its first ``n_frames`` (``host``:
+    ``(n_frames_max, B, ...)`` on the host; later ones repeat its final state)."""
     if host is None:
         return []
-    ok = np.asarray(host.status)[:, m] == 0
+    ok = np.asarray(host.status)[:n_frames, m] == 0
     return [jax.tree_util.tree_map(lambda a, f=f: a[f, m], host) for f in np.nonzero(ok)[0]]
 
 
 def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: int,
           save_every: int | None, single: bool, progress: bool = True,
           max_reallocations: int = 5, sink=None, keep: float | None = None) -> Outcome:
-    """Run the batched ``states`` with ``advance(scene, states, active, n, fresh)``.
+    """Run the batched ``states`` with ``advance(scene, states, active, steps, fresh)``.
 
-    ``advance`` returns ``(new_states, frames)`` with a leading member axis (frames:
-    ``(n_frames, B, ...)`` or ``None``). ``keep``: keep in memory only the frames of the
+    ``advance`` runs member ``b`` ``steps[b]`` (at most ``chunk_steps``) steps, a program of
+    ``chunk_steps`` steps whatever the count (one compile for every chunk, a shorter last one
+    and members with different end times included), and returns ``(new_states, frames)``
+    with a leading member axis (frames: ``(chunk_steps // save_every, B, ...)`` or
+    ``None``). ``keep``: keep in memory only the frames of the
     last ``keep`` seconds of each member (default: all). ``single`` only changes the wording
     of the messages. Returns an ``Outcome``; raises ``RunInterrupted`` on Ctrl-C.
     """
@@ -210,9 +218,11 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                 active[b:] = False
                 if not active.any():
                     break
-                k = int(min(chunk_steps, np.max((members.stop_step - done)[active])))
+                # each member its own remaining steps: none runs past its end time
+                n_run = np.where(active, np.minimum(chunk_steps, members.stop_step - done), 0)
+                k = int(n_run.max())
                 t0 = time.perf_counter()
-                new, fr = advance(scene, states, active, k, fresh)
+                new, fr = advance(scene, states, active, n_run, fresh)
                 new = jax.block_until_ready(new)
                 elapsed = time.perf_counter() - t0
                 if first:
@@ -233,7 +243,9 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                 fail_steps, steps = np.asarray(states.fail_step), np.asarray(states.step)
                 for m in np.nonzero(active)[0]:
                     tr = tracks[m]
-                    new_frames = _member_frames(host, m)
+                    new_frames = _member_frames(host, m,
+                                                None if save_every is None
+                                                else int(n_run[m]) // save_every)
                     tr.frames.extend(new_frames)
                     if keep is not None:
                         tr.frames = [f for f in tr.frames if float(f.t) >= t_now[m] - keep]
@@ -249,7 +261,7 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                         tr.message = _failure(m, codes[m], int(fail_steps[m]), members.dt[m],
                                               single, n_realloc if grow[m] else None)
                     else:
-                        tr.done += k
+                        tr.done += int(n_run[m])
                         tr.check(members.steady[m], t_start[m])
                     sink.on_chunk(ChunkReport(member=int(m), frames=new_frames, times=new_t,
                                               energies=new_e, t=float(t_now[m]),

@@ -17,7 +17,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..engine.batch import batch_size, default_mode, sweep
 from ..engine.core import Params, Scene, SimulationError, State
-from ..engine.rollouts import simulate
+from ..engine.rollouts import advance_chunk, initialised
 from ..engine.validation import check_inputs, check_time_step
 from .loop import Members, RunInterrupted, drive, steps_for
 from .steady import SteadyTest
@@ -121,9 +121,12 @@ def run(scene: Scene, state: State, params: Params, *, t_end: float | None = Non
     members = Members(stop_step=np.array([total]), dt=np.array([dt]), steady=[test], real=1,
                       monitor=monitor)
 
-    def advance(sc, states, active, k, fresh):
+    def advance(sc, states, active, steps, fresh):
         s = jax.tree_util.tree_map(lambda a: a[0], states)
-        new, fr = simulate(sc, s, params, k, save_every=save_every, fresh=fresh)
+        if fresh:
+            s = initialised(sc, s, params)
+        new, fr = advance_chunk(sc, s, params, int(steps[0]), length=chunk_steps,
+                                save_every=save_every)
         return (jax.tree_util.tree_map(lambda a: a[None], new),
                 None if fr is None else jax.tree_util.tree_map(lambda a: a[:, None], fr))
 
@@ -243,10 +246,11 @@ def run_sweep(scene: Scene, state: State, params_batch: Params, *, t_end, chunk_
     mesh = mesh if n_dev > 1 else None
     mode = default_mode() if mode is None else mode
 
-    def advance(sc, st, active, k, fresh):
-        return sweep(sc, st, params_p, k, save_every=save_every,
-                     active=_shard(jnp.asarray(active), sharding), fresh=fresh, mode=mode,
-                     mesh=mesh)
+    def advance(sc, st, active, steps, fresh):
+        return sweep(sc, st, params_p, chunk_steps, save_every=save_every,
+                     active=_shard(jnp.asarray(active), sharding),
+                     steps=_shard(jnp.asarray(steps, jnp.int32), sharding), fresh=fresh,
+                     mode=mode, mesh=mesh)
 
     try:
         out = drive(scene, states, advance, members, chunk_steps=chunk_steps,

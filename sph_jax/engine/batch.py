@@ -109,36 +109,36 @@ def _batched_step(scene: Scene):
 MODES = ("map", "vmap")
 
 
-def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, save_fn, fresh,
-                 mode):
-    """The sweep of the members held by one device (states already batched)."""
+def _local_sweep(scene, states, params_batch, active, steps, *, n_steps, save_every, save_fn,
+                 fresh, mode):
+    """The sweep of the members held by one device (states already batched); member ``b``
+    runs ``steps[b]`` of the ``n_steps`` steps."""
     fn = save_fn if save_fn is not None else (lambda s: s)
     if mode == "map":
         step = make_step(scene)
 
         def member(args):
-            state, params, on = args
+            state, params, on, n = args
             carry = initialise(scene, state, params) if fresh else \
                 (state, nbl.build(scene, state.x))
-            # dynamic trip count: an inactive member runs 0 steps and costs nothing
-            inner_len = jnp.where(on, n_steps if save_every is None else save_every, 0)
+            n = jnp.where(on, n, 0)  # dynamic trip count: an inactive member costs nothing
 
-            def inner(c):
-                return jax.lax.fori_loop(0, inner_len, lambda i, cc: step(cc, params), c)
+            def inner(c, m):
+                return jax.lax.fori_loop(0, m, lambda i, cc: step(cc, params), c)
 
             if save_every is None:
-                final, frames = inner(carry)[0], None
+                final, frames = inner(carry, n)[0], None
             else:
-                def outer(c, _):
-                    c = inner(c)
+                def outer(c, f):
+                    c = inner(c, jnp.clip(n - f * save_every, 0, save_every))
                     return c, fn(c[0])
 
-                (final, _), frames = jax.lax.scan(outer, carry, None,
-                                                  length=n_steps // save_every)
+                (final, _), frames = jax.lax.scan(outer, carry,
+                                                  jnp.arange(n_steps // save_every))
             final = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), final, state)
             return final, frames
 
-        final, frames = jax.lax.map(member, (states, params_batch, active))
+        final, frames = jax.lax.map(member, (states, params_batch, active, steps))
         if frames is not None:  # (B, n_frames, ...) -> (n_frames, B, ...)
             frames = jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), frames)
         return final, frames
@@ -148,7 +148,13 @@ def _local_sweep(scene, states, params_batch, active, *, n_steps, save_every, sa
     else:
         carry = (states, jax.vmap(lambda x: nbl.build(scene, x))(states.x))
     step = _batched_step(scene)
-    (final, _), frames = scan_steps(lambda c: step(c, params_batch, active), carry, n_steps,
+
+    def counted(c):  # the step count rides with the lists: c[0] stays the states for frames
+        st, (nls, i) = c
+        st, nls = step((st, nls), params_batch, active & (i < steps))
+        return st, (nls, i + 1)
+
+    (final, _), frames = scan_steps(counted, (carry[0], (carry[1], jnp.int32(0))), n_steps,
                                     save_every, save_fn)
     return final, frames
 
@@ -160,7 +166,8 @@ def default_mode() -> str:
 
 
 def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
-          save_every: int | None = None, save_fn=None, active=None, fresh: bool = True,
+          save_every: int | None = None, save_fn=None, active=None, steps=None,
+          fresh: bool = True,
           mode: str | None = None, mesh: Mesh | None = None):
     """Advance a batch of members by ``n_steps`` steps (each with its own dt).
 
@@ -170,6 +177,9 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
       params_batch: ``Params`` with a leading batch axis B on every leaf
         (``batch_params`` builds one).
       active: optional ``(B,)`` bool; inactive members are not advanced.
+      steps: optional ``(B,)`` ints in [0, n_steps]: member ``b`` stops after ``steps[b]``
+        steps (default all ``n_steps``), so that members with different end times share one
+        program (frames past a member's last one repeat its final state).
       mode: ``"vmap"`` advances the members in lock step, vectorised (what an
         accelerator needs: one 50 x 50 cavity leaves a GPU idle); ``"map"`` runs
         them one after another inside the same compiled program, bit for bit
@@ -202,26 +212,34 @@ def sweep(scene: Scene, state: State, params_batch: Params, n_steps: int, *,
     check_params(params_batch)  # concrete leaves: every member
     if active is not None and np.shape(active) != (b,):
         raise ValueError(f"active must have shape ({b},), got shape {np.shape(active)}")
+    if steps is not None:
+        s = np.asarray(steps)
+        if s.shape != (b,) or not np.issubdtype(s.dtype, np.integer) or np.any(s < 0) \
+                or np.any(s > n_steps):
+            raise ValueError(f"steps must be ({b},) ints in [0, n_steps = {n_steps}], got "
+                             f"steps={steps!r}")
     return _sweep(scene, state, params_batch, n_steps, save_every=save_every, save_fn=save_fn,
-                  active=active, fresh=fresh, mode=mode, mesh=mesh)
+                  active=active, steps=steps, fresh=fresh, mode=mode, mesh=mesh)
 
 
 @functools.partial(jax.jit, static_argnames=("scene", "n_steps", "save_every", "save_fn",
                                              "fresh", "mode", "mesh"))
-def _sweep(scene, state, params_batch, n_steps, *, save_every, save_fn, active, fresh, mode,
-           mesh):
+def _sweep(scene, state, params_batch, n_steps, *, save_every, save_fn, active, steps, fresh,
+           mode, mesh):
     b = batch_size(params_batch)
     if state.x.ndim == 2:
         state = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (b,) + a.shape), state)
     active = jnp.ones((b,), bool) if active is None else jnp.asarray(active, bool)
+    steps = jnp.full((b,), n_steps, jnp.int32) if steps is None else \
+        jnp.asarray(steps, jnp.int32)
     local = functools.partial(_local_sweep, scene, n_steps=n_steps, save_every=save_every,
                               save_fn=save_fn, fresh=fresh, mode=mode)
     if mesh is None or mesh.size == 1:
-        return local(state, params_batch, active)
+        return local(state, params_batch, active, steps)
     if b % mesh.size:
         raise ValueError(f"batch size {b} must be a multiple of the {mesh.size} devices")
     spec = PartitionSpec("batch")
     frame_spec = None if save_every is None else PartitionSpec(None, "batch")
-    sharded = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec),
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec, spec),
                             out_specs=(spec, frame_spec), check_vma=False)
-    return sharded(state, params_batch, active)
+    return sharded(state, params_batch, active, steps)

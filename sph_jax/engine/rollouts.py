@@ -30,8 +30,9 @@ from .rates import evaluate_rates
 from .step import make_step, param_bits
 from .validation import check_rollout
 
-__all__ = ["simulate", "initialise", "relax", "scan_steps", "nested_scan_steps",
-           "adjoint_scan_steps", "carry_storage", "CarryStorage", "FULL_CARRY", "CHECKPOINTS"]
+__all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
+           "nested_scan_steps", "adjoint_scan_steps", "carry_storage", "CarryStorage",
+           "FULL_CARRY", "CHECKPOINTS"]
 
 
 def initialise(scene: Scene, state: State, params: Params):
@@ -129,6 +130,51 @@ def _simulate(scene, state, params, n_steps, *, save_every, save_fn, checkpoint,
 
 
 CHECKPOINTS = (False, True, None, "step", "nested", "adjoint")
+
+
+@functools.partial(jax.jit, static_argnames=("scene",))
+def initialised(scene: Scene, state: State, params: Params) -> State:
+    """``initialise``'s state, compiled on its own: what the driver starts a run from, so that
+    its chunks (``advance_chunk``) are one program whether they start a run or continue one."""
+    return initialise(scene, state, params)[0]
+
+
+def advance_chunk(scene: Scene, state: State, params: Params, n, *, length: int,
+                  save_every: int | None = None, save_fn: Callable | None = None):
+    """``n`` steps (0 <= n <= ``length``; traced) from a state whose rates are current
+    (``initialised``, or the end of a chunk), compiled once per ``length``: a driver's chunks,
+    its shorter last one included, run one program (``simulate`` compiles one per step count).
+    Forward only: the trip count is dynamic, so there is no reverse mode.
+
+    Frames (``save_every`` divides ``length``): ``length // save_every`` of them, the first
+    ``n // save_every`` those of the steps run, the rest the final state again.
+    Returns ``(final_state, frames or None)``.
+    """
+    check_rollout(scene, state, params, length, save_every)
+    if isinstance(n, (int, np.integer)) and not 0 <= n <= length:
+        raise ValueError(f"n must be in [0, length = {length}], got n={n}")
+    return _advance_chunk(scene, state, params, jnp.asarray(n, jnp.int32), length=length,
+                          save_every=save_every, save_fn=save_fn)
+
+
+@functools.partial(jax.jit, static_argnames=("scene", "length", "save_every", "save_fn"))
+def _advance_chunk(scene, state, params, n, *, length, save_every, save_fn):
+    step = make_step(scene)
+    carry = (state, nbl.build(scene, state.x))
+
+    def body(_, c):
+        return step(c, params)
+
+    if save_every is None:
+        return jax.lax.fori_loop(0, n, body, carry)[0], None
+    fn = save_fn if save_fn is not None else (lambda s: s)
+
+    def frame(c, f):
+        c = jax.lax.fori_loop(0, jnp.clip(n - f * save_every, 0, save_every), body, c)
+        return c, fn(c[0])
+
+    (final, _), frames = jax.lax.scan(frame, carry, jnp.arange(length // save_every))
+    return final, frames
 
 
 class CarryStorage(NamedTuple):
