@@ -12,9 +12,13 @@ so compare rows of one call only):
 * ``grad <checkpoint>``: ``jax.grad`` of it, for each ``simulate(checkpoint=...)`` option
   (``none`` stores every step's residuals: about 11 MB a step at nx = 30, so keep
   ``--steps`` small with it);
+* ``jvp``: forward mode, one tangent (d/dh) through the plain rollout: the cost of one
+  parameter's derivative (``jax.jacfwd`` of k parameters is k of them, batched);
 * ``step vjp``: one step's VJP (its forward included) on a fixed carry, scanned ``--steps``
   times with cotangents that depend on the loop (so that XLA can neither hoist nor fold
-  them): what a step of the backward pass would cost on its own.
+  them): a lower bound of a backward step, since what depends on the fixed positions alone
+  (the list, the pair geometry) is hoisted out of the loop (single calls on a moving carry:
+  about 4x the forward step, docs/performance.md).
 """
 
 import argparse
@@ -53,6 +57,10 @@ def main():
     fns = {"forward": jax.jit(objective(False))}
     for ck in a.checkpoints.split(","):
         fns[f"grad {ck}"] = jax.jit(jax.grad(objective(False if ck == "none" else ck)))
+
+    tangent = jax.tree_util.tree_map(jnp.zeros_like, params)
+    tangent = eqx.tree_at(lambda q: q.h, tangent, jnp.ones_like(params.h))
+    fns["jvp"] = jax.jit(lambda p: jax.jvp(objective(False), (p,), (tangent,)))
 
     step, carry = make_step(scene), initialise(scene, state, params)
 
