@@ -45,6 +45,9 @@ def test_batch_params_and_bad_mode():
     scene, state, _ = _members()
     with pytest.raises(ValueError, match="mode"):
         sweep(scene, state, b, 2, mode="loop")
+    for bad in ([3, 0], [1], [-1, 2], [0.5, 1.0]):  # above n_steps, one short, < 0, not ints
+        with pytest.raises(ValueError, match=r"steps must be \(2,\) ints in \[0, n_steps = 2\]"):
+            sweep(scene, state, b, 2, steps=bad)
 
 
 def test_unstable_member_is_reported_and_others_intact():
@@ -63,10 +66,11 @@ def test_unstable_member_is_reported_and_others_intact():
         np.testing.assert_allclose(res.states.x[k], ref.x, atol=1e-10)
 
 
-def test_run_sweep_mixed_reynolds_stops_members_at_their_own_times():
+@pytest.mark.parametrize("mode", ["map", "vmap"])
+def test_run_sweep_mixed_reynolds_stops_members_at_their_own_times(mode):
     scene, state, members = _members()
     res = run_sweep(scene, state, stack_params(members[:2]), t_end=[0.004, 0.02],
-                    chunk_steps=50, progress=False)
+                    chunk_steps=50, progress=False, mode=mode)
     assert not any(x["failed"] for x in res.members)
     for m, p, t_end in zip(res.members, members[:2], (0.004, 0.02)):
         # each member stops at the first step at or past its own end time, not at the end
