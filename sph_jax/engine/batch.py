@@ -27,7 +27,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from . import neighbours as nbl
 from .core import Params, Scene, State
-from .rollouts import initialise, scan_steps
+from .rollouts import initialise, scan_steps, steps_up_to
 from .step import complete, drift, make_step
 from .validation import check_batch, check_params, check_state, check_steps
 
@@ -113,7 +113,6 @@ def _local_sweep(scene, states, params_batch, active, steps, *, n_steps, save_ev
                  fresh, mode):
     """The sweep of the members held by one device (states already batched); member ``b``
     runs ``steps[b]`` of the ``n_steps`` steps."""
-    fn = save_fn if save_fn is not None else (lambda s: s)
     if mode == "map":
         step = make_step(scene)
 
@@ -122,19 +121,8 @@ def _local_sweep(scene, states, params_batch, active, steps, *, n_steps, save_ev
             carry = initialise(scene, state, params) if fresh else \
                 (state, nbl.build(scene, state.x))
             n = jnp.where(on, n, 0)  # dynamic trip count: an inactive member costs nothing
-
-            def inner(c, m):
-                return jax.lax.fori_loop(0, m, lambda i, cc: step(cc, params), c)
-
-            if save_every is None:
-                final, frames = inner(carry, n)[0], None
-            else:
-                def outer(c, f):
-                    c = inner(c, jnp.clip(n - f * save_every, 0, save_every))
-                    return c, fn(c[0])
-
-                (final, _), frames = jax.lax.scan(outer, carry,
-                                                  jnp.arange(n_steps // save_every))
+            (final, _), frames = steps_up_to(lambda c: step(c, params), carry, n, n_steps,
+                                             save_every, save_fn)
             final = jax.tree_util.tree_map(lambda a, b: jnp.where(on, a, b), final, state)
             return final, frames
 

@@ -31,8 +31,8 @@ from .step import make_step, param_bits
 from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
-           "nested_scan_steps", "adjoint_scan_steps", "carry_storage", "CarryStorage",
-           "FULL_CARRY", "CHECKPOINTS"]
+           "steps_up_to", "nested_scan_steps", "adjoint_scan_steps", "carry_storage",
+           "CarryStorage", "FULL_CARRY", "CHECKPOINTS"]
 
 
 def initialise(scene: Scene, state: State, params: Params):
@@ -160,21 +160,29 @@ def advance_chunk(scene: Scene, state: State, params: Params, n, *, length: int,
 @functools.partial(jax.jit, static_argnames=("scene", "length", "save_every", "save_fn"))
 def _advance_chunk(scene, state, params, n, *, length, save_every, save_fn):
     step = make_step(scene)
-    carry = (state, nbl.build(scene, state.x))
+    (final, _), frames = steps_up_to(lambda c: step(c, params),
+                                     (state, nbl.build(scene, state.x)), n, length, save_every,
+                                     save_fn)
+    return final, frames
 
+
+def steps_up_to(step, carry, n, length: int, save_every: int | None = None, save_fn=None):
+    """``carry = step(carry)`` ``n`` times (traced, 0 <= n <= ``length``): one program for
+    every ``n``, forward only (a dynamic trip count). With ``save_every`` (dividing
+    ``length``), ``length // save_every`` frames of ``save_fn(carry[0])``, those past
+    ``n // save_every`` the final one again. Returns ``(final_carry, frames or None)``."""
     def body(_, c):
-        return step(c, params)
+        return step(c)
 
     if save_every is None:
-        return jax.lax.fori_loop(0, n, body, carry)[0], None
+        return jax.lax.fori_loop(0, n, body, carry), None
     fn = save_fn if save_fn is not None else (lambda s: s)
 
     def frame(c, f):
         c = jax.lax.fori_loop(0, jnp.clip(n - f * save_every, 0, save_every), body, c)
         return c, fn(c[0])
 
-    (final, _), frames = jax.lax.scan(frame, carry, jnp.arange(length // save_every))
-    return final, frames
+    return jax.lax.scan(frame, carry, jnp.arange(length // save_every))
 
 
 class CarryStorage(NamedTuple):
