@@ -216,8 +216,10 @@ def _bench(a) -> int:
         raise SystemExit(f"sph-jax bench: --nx must be >= 4, got --nx={min(a.nx)}")
     if a.scaling:
         default = scaling.NXS if a.case == "cavity" else scaling.NXS_3D
+        if a.rounds < 1:
+            raise SystemExit(f"sph-jax bench: --rounds must be >= 1, got --rounds={a.rounds}")
         scaling.scaling(a.out, nxs=tuple(a.nx or default), dtypes=tuple(a.dtype),
-                        quick=a.quick, case=a.case)
+                        quick=a.quick, case=a.case, rounds=a.rounds)
         print(f"wrote {a.out}/" + ("scaling.json" if a.case == "cavity"
                                    else f"scaling_{a.case}.json"))
         return 0
@@ -319,6 +321,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--case", default="cavity", choices=["cavity", "abc3d"],
                    help="with --scaling: the 2-D cavity, or the 3-D periodic ABC flow "
                         "(default nx 32 46 67: 33k to 301k particles)")
+    b.add_argument("--rounds", type=int, default=1,
+                   help="with --scaling: every row this many times, the sizes in turn, each "
+                        "row's best kept (this machine's speed drifts between minutes)")
     r = sub.add_parser("report", help="the thesis's validation chapter: 9 Re x 2 schemes, "
                        "vortex tables, centreline figures, deviation tables (report.md)")
     r.add_argument("--out", default="report_out")

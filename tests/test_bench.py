@@ -67,6 +67,35 @@ def test_scaling_row_counts_what_it_times(tmp_path):
         scaling.scaling(tmp_path, nxs=(3,), dtypes=("float32",), n_steps=5, log=lambda s: None)
 
 
+def test_scaling_rounds_keep_each_rows_best_and_measure_flatness(tmp_path, monkeypatch):
+    """Rounds run the sizes in turn and keep each size's fastest round (the bookkeeping, with
+    the child process replaced by a table of rates)."""
+    from sph_jax.studies import scaling
+
+    rates = iter([100.0, 10.0, 150.0, 8.0, 120.0, 12.0])  # (nx 8, nx 16) x 3 rounds, in order
+    order = []
+
+    def fake(nx, dtype, n_steps, case):
+        order.append(nx)
+        n = nx * nx
+        sps = next(rates)
+        return {"nx": nx, "dtype": dtype, "n_particles": n, "steps_per_s": sps,
+                "particle_steps_per_s": sps * n, "setup_s": 0.1, "compile_s": 1.0,
+                "peak_rss_mb": 1.0}
+
+    monkeypatch.setattr(scaling, "_child_row", fake)
+    rows = scaling.scaling(tmp_path, nxs=(8, 16), dtypes=("float32",), rounds=3,
+                           log=lambda s: None)
+    assert order == [8, 16, 8, 16, 8, 16]
+    by = {r["nx"]: r for r in rows}
+    assert by[8]["steps_per_s"] == 150.0 and by[8]["round_steps_per_s"] == [100.0, 150.0, 120.0]
+    assert by[16]["steps_per_s"] == 12.0 and by[16]["rounds"] == 3
+    # 150 x 64 = 9600 against 12 x 256 = 3072 particle-steps/s
+    assert scaling.flatness(rows) == {"float32": pytest.approx(9600 / 3072)}
+    with pytest.raises(ValueError, match="rounds must be an int >= 1"):
+        scaling.scaling(tmp_path, rounds=0, log=lambda s: None)
+
+
 def test_scaling_row_of_the_3d_case(tmp_path):
     """The 3-D periodic ABC box's row: nx^3 particles, its own file; an unknown case raises."""
     from sph_jax.studies import scaling

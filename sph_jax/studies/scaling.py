@@ -32,7 +32,7 @@ import subprocess
 import sys
 import time
 
-__all__ = ["scaling", "with_room", "NXS", "NXS_3D", "QUICK", "CASES"]
+__all__ = ["scaling", "flatness", "with_room", "NXS", "NXS_3D", "QUICK", "CASES"]
 
 NXS = (50, 100, 200, 400)
 NXS_3D = (32, 46, 67)  # 33k, 97k and 301k particles
@@ -107,32 +107,67 @@ def _one(nx: int, dtype: str, n_steps: int, case: str = "cavity") -> dict:
 
 
 def scaling(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), n_steps: int = 100,
-            quick: bool = False, case: str = "cavity", log=print) -> list[dict]:
+            quick: bool = False, case: str = "cavity", rounds: int = 1,
+            log=print) -> list[dict]:
     """Run every (nx, dtype) of ``case`` in a fresh process; write ``scaling.json`` (kept row
-    by row; ``scaling_abc3d.json`` for the 3-D case)."""
+    by row; ``scaling_abc3d.json`` for the 3-D case).
+
+    ``rounds`` > 1 runs the whole set of rows that many times, one size after the other in
+    each round, and keeps for each (nx, dtype) the round with the most steps/s (every round's
+    rate is kept in ``round_steps_per_s``). This machine's speed drifts by up to 2x between
+    minutes, so only rates measured in turn compare across sizes; ``flatness`` gives, per
+    dtype, the largest over the smallest best particle-steps/s."""
     if case not in CASES:
         raise ValueError(f"case must be one of {list(CASES)}, got case={case!r}")
+    if not (isinstance(rounds, int) and rounds >= 1):
+        raise ValueError(f"rounds must be an int >= 1, got rounds={rounds!r}")
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if quick:
         nxs, dtypes, n_steps = QUICK["nxs"], QUICK["dtypes"], QUICK["n_steps"]
-    rows = []
-    for dtype in dtypes:
-        for nx in nxs:
-            cmd = [sys.executable, "-m", "sph_jax.studies.scaling", "--one", str(nx), dtype,
-                   str(n_steps), case]
-            p = subprocess.run(cmd, capture_output=True, text=True)
-            if p.returncode != 0:
-                raise RuntimeError(f"scaling: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
-            row = json.loads(p.stdout.strip().splitlines()[-1])
-            rows.append(row)
-            log(f"nx = {nx:3d} {dtype}: N = {row['n_particles']:6d}, setup {row['setup_s']:5.1f} s,"
-                f" compile {row['compile_s']:5.1f} s, {row['steps_per_s']:7.1f} steps/s "
-                f"({row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s), peak "
-                f"{row['peak_rss_mb']:.0f} MB")
-            name = "scaling.json" if case == "cavity" else f"scaling_{case}.json"
-            (out / name).write_text(json.dumps(rows, indent=1))
+    name = "scaling.json" if case == "cavity" else f"scaling_{case}.json"
+    best: dict = {}
+    for r in range(rounds):
+        for dtype in dtypes:
+            for nx in nxs:
+                row = _child_row(nx, dtype, n_steps, case)
+                key = (dtype, nx)
+                rates = best[key]["round_steps_per_s"] if key in best else []
+                rates.append(row["steps_per_s"])
+                if key not in best or row["steps_per_s"] > best[key]["steps_per_s"]:
+                    best[key] = row
+                best[key]["round_steps_per_s"] = rates
+                best[key]["rounds"] = len(rates)
+                log(f"{'' if rounds == 1 else f'round {r + 1}/{rounds}: '}nx = {nx:3d} {dtype}: "
+                    f"N = {row['n_particles']:6d}, setup {row['setup_s']:5.1f} s,"
+                    f" compile {row['compile_s']:5.1f} s, {row['steps_per_s']:7.1f} steps/s "
+                    f"({row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s), peak "
+                    f"{row['peak_rss_mb']:.0f} MB")
+                rows = list(best.values())
+                (out / name).write_text(json.dumps(rows, indent=1))
+    for dtype, ratio in flatness(rows).items():
+        log(f"{dtype}: best particle-steps/s varies {ratio:.2f}x across nx = "
+            f"{', '.join(str(nx) for nx in nxs)} (largest / smallest)")
     return rows
+
+
+def flatness(rows: list[dict]) -> dict:
+    """dtype -> the largest over the smallest ``particle_steps_per_s`` among ``rows``: 1 is a
+    cost per particle-step that does not depend on N (issue 18 asks for at most 1.5)."""
+    by: dict = {}
+    for row in rows:
+        by.setdefault(row["dtype"], []).append(row["particle_steps_per_s"])
+    return {d: max(v) / min(v) for d, v in by.items()}
+
+
+def _child_row(nx: int, dtype: str, n_steps: int, case: str) -> dict:
+    """One row, measured in a fresh process (its own peak memory and compile time)."""
+    cmd = [sys.executable, "-m", "sph_jax.studies.scaling", "--one", str(nx), dtype,
+           str(n_steps), case]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"scaling: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None):
@@ -150,13 +185,17 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=100, help="steps per timed call")
     ap.add_argument("--quick", action="store_true", help="nx 12 and 24, float32, 20 steps (CI)")
     ap.add_argument("--case", default="cavity", choices=CASES)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run every row this many times, sizes in turn; keep each one's best")
     a = ap.parse_args(argv)
     if a.steps < 1:
         ap.error(f"--steps must be >= 1, got --steps={a.steps}")
     if min(a.nx) < 4:
         ap.error(f"--nx must be >= 4, got --nx={min(a.nx)}")
+    if a.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got --rounds={a.rounds}")
     scaling(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), n_steps=a.steps, quick=a.quick,
-            case=a.case)
+            case=a.case, rounds=a.rounds)
     return 0
 
 
