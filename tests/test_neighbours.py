@@ -221,3 +221,29 @@ def test_allocate_work_is_linear_in_n():
     assert per_particle[1] <= 1.5 * per_particle[0], per_particle
     # the all-pairs count would have cost N per particle: far more at nx = 80
     assert per_particle[1] < 0.05 * scene.n
+
+
+def test_grow_buffers_sizes_the_list_where_it_overflowed():
+    """After an overflow the list is sized by the counts at the positions where it overflowed
+    (allocate's margin: 1.1x + 2), not by a blind factor; at least 1.1x + 1 its old size."""
+    from sph_jax.engine.capacity import MIN_GROWTH, grow_buffers
+
+    scene, state, _ = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    x = np.asarray(state.x, np.float64)
+    nf, old = scene.n_fluid, scene.neighbour_capacity
+    centre = 0.5 * (np.asarray(scene.fluid_lo) + np.asarray(scene.fluid_hi))
+    squeezed = x.copy()
+    squeezed[:nf] = centre + 0.9 * (x[:nf] - centre)  # the fluid compressed by 10 % per side
+    need = int(nbl.brute_force_counts(scene, squeezed).max())
+    assert need > old  # its list would overflow there
+    grown = grow_buffers(scene, int(Status.NEIGHBOUR_OVERFLOW), squeezed)
+    assert grown.neighbour_capacity == int(np.ceil(need * 1.1)) + 2
+    assert grown.cell_capacity == scene.cell_capacity  # only the buffer that overflowed
+    nl = nbl.build(grown, jnp.asarray(squeezed))
+    assert int(nl.status) == 0
+    # barely over (the counts at x fit): the least growth, which bounds the reallocations
+    assert grow_buffers(scene, int(Status.NEIGHBOUR_OVERFLOW), x).neighbour_capacity == (
+        int(np.ceil(old * MIN_GROWTH)) + 1)
+    # several members (B, N, dim): the largest need of them
+    both = grow_buffers(scene, int(Status.NEIGHBOUR_OVERFLOW), np.stack([x, squeezed]))
+    assert both.neighbour_capacity == grown.neighbour_capacity

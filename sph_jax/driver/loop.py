@@ -225,16 +225,16 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                 new, fr = advance(scene, states, active, n_run, fresh)
                 new = jax.block_until_ready(new)
                 elapsed = time.perf_counter() - t0
-                if first:
-                    compile_s, first = elapsed, False
+                if first:  # compiles: the first chunk, and each rerun after a reallocation
+                    compile_s, first = compile_s + elapsed, False
                 else:
                     run_s, timed = run_s + elapsed, timed + k
                 codes = np.where(active, np.asarray(new.status), 0).astype(np.int64)
                 grow = (codes & int(OVERFLOW)).astype(bool) & ~(codes & ~int(OVERFLOW)).astype(bool)
                 if grow.any() and n_realloc < max_reallocations:
                     code = int(np.bitwise_or.reduce(codes[grow]))
-                    x0 = np.asarray(states.x)[int(np.argmax(grow))]
-                    scene = grow_buffers(scene, code, x0)
+                    # sized at the growing members' frozen states, where their lists overflowed
+                    scene = grow_buffers(scene, code, np.asarray(new.x)[grow])
                     n_realloc, first = n_realloc + 1, True  # a new scene recompiles
                     continue  # rerun the chunk for the whole batch from its start states
                 host = None if fr is None else jax.device_get(fr)

@@ -36,7 +36,8 @@ class RunResult:
       (every saved frame, or every chunk's end when no frame is saved);
       n_steps: steps done; steady: whether the steady-state criterion was met;
       failed / message: the cause and step; compile_s, run_s: wall time of the
-      first compile and of the run after it; interrupted: stopped by Ctrl-C;
+      chunks that compiled (the first, and the rerun after each reallocation) and of the
+      others; interrupted: stopped by Ctrl-C;
       steady_check: the last steady-state verdict (``steady.Verdict`` as a dict, or None).
     """
 

@@ -22,20 +22,40 @@ from .validation import check_inputs
 __all__ = ["grow_buffers", "fit_capacity"]
 
 
-def grow_buffers(scene: Scene, code: int, x) -> Scene:
-    """Larger buffers after an overflow ``code`` (``Status`` bits).
+# the least growth of a capacity per reallocation: a bound on how many a run can need
+MIN_GROWTH = 1.1
 
-    Neighbour or cell capacity grows by 1.5x (+1); a smoothing length past ``h_max`` grows
-    the grid cut-off by 1.25x and re-sizes the buffers for it at positions ``x`` ``(N, dim)``.
+
+def grow_buffers(scene: Scene, code: int, x) -> Scene:
+    """Larger buffers after an overflow ``code`` (``Status`` bits), sized where it happened.
+
+    ``x``: ``(N, dim)`` positions at which the buffers overflowed (a failed state is frozen
+    at its last good step, whose list build overflowed), or ``(B, N, dim)`` for several
+    members (the largest need of them). An overflowing capacity becomes ``allocate``'s rule
+    at ``x`` (the counts there, times its small margin; jax-md's reallocation at the current
+    positions), and at least ``MIN_GROWTH`` x its old value + 1. Before, it grew by 1.5x
+    blindly: the cavity at nx = 50 overflowed once as the lid compressed the fluid (55 slots
+    for 56 neighbours) and then ran with 84 slots, each one pair arithmetic every step, where
+    65 hold the developed flow. A smoothing length past ``h_max`` grows the grid cut-off by
+    1.25x and re-sizes the buffers for it at ``x``.
     """
+    x = np.asarray(x)
+    xs = x.reshape((-1,) + x.shape[-2:])
     if code & Status.SMOOTHING_LENGTH:
-        scene = nbl.allocate(scene.replace(h_max=1.25 * scene.h_max), x)
+        sized = [nbl.allocate(scene.replace(h_max=1.25 * scene.h_max), xb) for xb in xs]
+        scene = sized[0].replace(cell_capacity=max(s.cell_capacity for s in sized),
+                                 neighbour_capacity=max(s.neighbour_capacity for s in sized))
         code &= ~int(Status.SMOOTHING_LENGTH)
+    if not code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW):
+        return scene
+    need = [nbl.allocate(scene, xb) for xb in xs]
     kw = {}
-    if code & Status.NEIGHBOUR_OVERFLOW:
-        kw["neighbour_capacity"] = int(math.ceil(scene.neighbour_capacity * 1.5)) + 1
-    if code & Status.CELL_OVERFLOW:
-        kw["cell_capacity"] = int(math.ceil(scene.cell_capacity * 1.5)) + 1
+    for bit, field in ((Status.NEIGHBOUR_OVERFLOW, "neighbour_capacity"),
+                       (Status.CELL_OVERFLOW, "cell_capacity")):
+        if code & bit:
+            old = getattr(scene, field)
+            kw[field] = max(int(math.ceil(old * MIN_GROWTH)) + 1,
+                            max(getattr(s, field) for s in need))
     return scene.replace(**kw)
 
 
@@ -61,7 +81,7 @@ def fit_capacity(scene: Scene, state: State, params_list, n_steps: int, *,
                                       f"{int(final.fail_step)}", final)
             if not code:
                 break
-            scene = grow_buffers(scene, code, np.asarray(state.x))
+            scene = grow_buffers(scene, code, np.asarray(final.x))  # where it overflowed
         else:
             raise SimulationError(f"fit_capacity: still overflowing after {max_reallocations} "
                                   "reallocations", final)

@@ -318,10 +318,13 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
                "steady": result.steady, "failed": result.failed, "message": result.message,
                "n_steps": result.n_steps, "t_end": float(result.state.t),
                "compile_s": result.compile_s,
-               "compile_note": "wall time of the first chunk, compilation included",
+               "compile_note": "wall time of the first chunk, compilation included (and of "
+                               "the chunk rerun after each reallocation)",
                "run_s": result.run_s, "steps_per_s": result.steps_per_s,
                "particle_steps_per_s": result.steps_per_s * p.scene.n,
-               "n_reallocations": result.n_reallocations, "steady_check": result.steady_check,
+               "n_reallocations": result.n_reallocations,
+               "neighbour_capacity": result.scene.neighbour_capacity,
+               "steady_check": result.steady_check,
                "dtype": str(np.asarray(result.state.x).dtype)}
     analysis = None
     if status in ("steady", "completed"):
