@@ -36,8 +36,8 @@ def grow_buffers(scene: Scene, code: int, x) -> Scene:
     positions), and at least ``MIN_GROWTH`` x its old value + 1. Before, it grew by 1.5x
     blindly: the cavity at nx = 50 overflowed once as the lid compressed the fluid (55 slots
     for 56 neighbours) and then ran with 84 slots, each one pair arithmetic every step, where
-    65 hold the developed flow. A smoothing length past ``h_max`` grows the grid cut-off by
-    1.25x and re-sizes the buffers for it at ``x``.
+    its developed flow has at most 57 neighbours (63 slots now). A smoothing length past
+    ``h_max`` grows the grid cut-off by 1.25x and re-sizes the buffers for it at ``x``.
     """
     x = np.asarray(x)
     xs = x.reshape((-1,) + x.shape[-2:])

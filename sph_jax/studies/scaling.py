@@ -143,8 +143,8 @@ def scaling(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), n_steps: int = 1
                     f" compile {row['compile_s']:5.1f} s, {row['steps_per_s']:7.1f} steps/s "
                     f"({row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s), peak "
                     f"{row['peak_rss_mb']:.0f} MB")
-                rows = list(best.values())
-                (out / name).write_text(json.dumps(rows, indent=1))
+                (out / name).write_text(json.dumps(list(best.values()), indent=1))
+    rows = list(best.values())
     for dtype, ratio in flatness(rows).items():
         log(f"{dtype}: best particle-steps/s varies {ratio:.2f}x across nx = "
             f"{', '.join(str(nx) for nx in nxs)} (largest / smallest)")
