@@ -248,15 +248,19 @@ def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n
     extend = extender(scene)
     states = [extend(s, params) for s in states]
     fine = np.linspace(0.0, 1.0, 201)
-    u_f, v_f = centrelines(scene, states, params, fine, fine, length=length, order=order,
-                           extended=True)
-    out = {"fine": {"s": fine, "u": u_f / lid_velocity, "v": v_f / lid_velocity}}
+    # the fine profiles and every reference's stations in one sample per frame (470 points
+    # at Ghia's 17 + 17 stations: one 512-point block, where a call per line set took three)
+    ys_all = [fine] + [ref["u"][0] for ref in refs.values()]
+    xs_all = [fine] + [ref["v"][0] for ref in refs.values()]
+    u_all, v_all = centrelines(scene, states, params, np.concatenate(ys_all),
+                               np.concatenate(xs_all), length=length, order=order, extended=True)
+    u_all = np.split(u_all / lid_velocity, np.cumsum([len(y) for y in ys_all])[:-1])
+    v_all = np.split(v_all / lid_velocity, np.cumsum([len(x) for x in xs_all])[:-1])
+    out = {"fine": {"s": fine, "u": u_all[0], "v": v_all[0]}}
     errors = {}
-    for name, ref in refs.items():
+    for k, (name, ref) in enumerate(refs.items(), start=1):
         (ys, ur), (xs, vr) = ref["u"], ref["v"]
-        u, v = centrelines(scene, states, params, ys, xs, length=length, order=order,
-                           extended=True)
-        u, v = u / lid_velocity, v / lid_velocity
+        u, v = u_all[k], v_all[k]
         out[name] = {"y": ys, "u_ref": ur, "u": u, "x": xs, "v_ref": vr, "v": v}
         for comp, r, o in (("u", ur, u), ("v", vr, v)):
             e = profile_errors(r, o)
