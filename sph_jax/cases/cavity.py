@@ -99,7 +99,7 @@ from ._lattice import (
 
 __all__ = ["setup", "setup_thesis", "MODERN_H_FACTOR", "sound_speed_factor",
            "thesis_sound_speed_factor",
-           "GHIA_VORTEX_RE100", "SCHEMES", "CUBE_PERTURBATION"]
+           "GHIA_VORTEX_RE100", "SCHEMES", "CUBE_PERTURBATION", "DISORDER_MARGIN"]
 
 SCHEMES = ("modern", "thesis")
 # h / dx of the modern scheme. Against the converged solution at Re = 100, nx = 50 (linear
@@ -108,6 +108,13 @@ SCHEMES = ("modern", "thesis")
 # neighbours instead of ~28 the kernel sums and the particle noise are both smaller.
 MODERN_H_FACTOR = 1.2
 CUBE_PERTURBATION = 0.1  # the cube's random start off the lattice, in dx (setup_modern)
+# The modern scheme's neighbour list over a lattice start: its particles leave the lattice
+# within the first L/U, and the fullest row of the disordered flow then holds up to 1.21x the
+# lattice's count (48 -> 56-58 at nx = 12-50, Re = 0.01-1000, every fiftieth of a run to
+# t = 4-6; the main job 57). allocate's own 1.1x + 2 (55 slots) overflowed in every such run,
+# which cost a reallocation and a second compile of the chunk; 1.25x + 2 is 62 slots. (The
+# thesis scheme's particles stay within 1.02x of the lattice's count.)
+DISORDER_MARGIN = 1.25
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
@@ -252,7 +259,9 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         fluid_lo=(0.0,) * dim, fluid_hi=(length,) * dim,
         escape_margin=0.5 * dx,  # through the wall: past its first particle row
     )
-    scene = nbl.allocate(override(scene, scene_options, "cavity"), x)
+    # a perturbed start is disordered already: allocate's margin covers it
+    scene = nbl.allocate(override(scene, scene_options, "cavity"), x,
+                         neighbour_multiplier=DISORDER_MARGIN if perturbation == 0 else 1.1)
     params = Params(
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(dim), p_background=pb_factor * rho0 * c0**2,
