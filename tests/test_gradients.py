@@ -63,23 +63,18 @@ def test_taylor_20_steps_each_parameter(problem, name):
     _check(taylor_test(_objective(problem, 20), params, direction(params, (name,), seed=1)))
 
 
-def test_nested_and_step_checkpointing_give_the_plain_gradient(problem):
-    params = problem[2]
-    grads = [jax.grad(_objective(problem, 5, ck))(params) for ck in (False, "step", "nested")]
-    for g in grads[1:]:
-        for a, b in zip(jax.tree_util.tree_leaves(grads[0]), jax.tree_util.tree_leaves(g)):
-            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-11, atol=1e-14)
-
-
-def test_the_adjoint_gives_the_plain_gradient_across_neighbour_rebuilds(problem):
-    """``checkpoint="adjoint"`` stores each step's carry without its neighbour indices and
-    rebuilds the list in the reverse pass where the forward pass had: with a skin of 2 % of
-    the default (and the grid's own cut-off, no room for h) the list is rebuilt 9 times in 30
-    steps and its pairs change 3 times; walking back from the end, every step gets the very
-    list it had going forward, and every gradient leaf equals the one of plain reverse mode
-    (which stores everything)."""
+def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(problem):
+    """``"step"``, ``"nested"`` and ``"adjoint"`` give the gradient of plain reverse mode
+    (which stores everything), every leaf, in a rollout whose neighbour list is rebuilt: with
+    a skin of 2 % of the default (and the grid's own cut-off, no room for h) the list is
+    rebuilt 9 times in 30 steps and its pairs change 3 times, inside ``"nested"``'s chunks
+    and across them. ``"adjoint"`` stores each step's carry without its neighbour indices
+    and rebuilds the list in the reverse pass where the forward pass had: walking back from
+    the end, every step gets the very list it had going forward."""
     ref = problem[3]
-    scene, state, params = cavity.setup(re=100.0, nx=10)
+    scene, state, params = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)
+    params = eqx.tree_at(lambda p: (p.alpha, p.beta), params,
+                         (jnp.asarray(0.1), jnp.asarray(0.2)))
     small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
     step, carry = make_step(small), initialise(small, state, params)
     carries = []
@@ -99,11 +94,12 @@ def test_the_adjoint_gives_the_plain_gradient_across_neighbour_rebuilds(problem)
         s, _ = sph_jax.simulate(small, state, p, 30, checkpoint=ck)
         return checked(centreline_error(small, s, p, ref), s)
 
-    plain, adjoint = (jax.jit(jax.grad(lambda p, ck=ck: f(p, ck)))(params)
-                      for ck in (False, "adjoint"))
-    for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(adjoint)):
-        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-10, atol=1e-14)
-    assert abs(float(plain.h)) > 0
+    plain, *others = (jax.jit(jax.grad(lambda p, ck=ck: f(p, ck)))(params)
+                      for ck in (False, "step", "nested", "adjoint"))
+    for g in others:
+        for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(g)):
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-10, atol=1e-14)
+    assert all(abs(float(getattr(plain, name))) > 0 for name in NAMES)
 
 
 def test_bad_checkpoint_option():
