@@ -34,9 +34,10 @@ def grow_buffers(scene: Scene, code: int, x) -> Scene:
     members (the largest need of them). An overflowing capacity becomes ``allocate``'s rule
     at ``x`` (the counts there, times its small margin; jax-md's reallocation at the current
     positions), and at least ``MIN_GROWTH`` x its old value + 1. Before, it grew by 1.5x
-    blindly: the cavity at nx = 50 overflowed once as the lid compressed the fluid (55 slots
+    blindly: the cavity at nx = 50 overflowed once as its particles left the lattice (55 slots
     for 56 neighbours) and then ran with 84 slots, each one pair arithmetic every step, where
-    its developed flow has at most 57 neighbours (63 slots now). A smoothing length past
+    its developed flow has at most 57 neighbours (63 slots with this rule; the cavity now
+    starts with room for its disorder, ``cases.cavity.DISORDER_MARGIN``). A smoothing length past
     ``h_max`` grows the grid cut-off by 1.25x and re-sizes the buffers for it at ``x``.
     """
     x = np.asarray(x)
