@@ -9,8 +9,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 # the calibration notebook compiles three reverse-mode rollouts (~250 s here): in the slow
 # suite; its optimisers are test_calibration's (the recovery of alpha among them). The dam
-# break's (~155 s at its small size) runs in CI when the documentation site is built.
-SLOW = {"calibration.ipynb", "dam_break_calibration.ipynb"}
+# break's (~155 s at its small size) and the Reynolds sweep's (40-60 s: three members and
+# their analyses, the code paths of test_cavity's CLI sweep and test_steady's sweep) run in CI
+# when the documentation site is built, which executes every notebook.
+SLOW = {"calibration.ipynb", "dam_break_calibration.ipynb", "reynolds_sweep.ipynb"}
 # shorter runs and fewer optimiser iterations than a reader's defaults: the test checks that
 # every cell runs
 SMALL = {"calibration.ipynb": {"SPH_JAX_CAL_ITERS_A": "3", "SPH_JAX_CAL_ITERS_AB": "2",
