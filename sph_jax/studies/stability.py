@@ -179,7 +179,9 @@ def stress_test(out_dir, *, quick: bool = False, max_steps: int = 20000, log=pri
         log(f"[{k + 1:3d}] {r.case:12s} {r.dtype} nx={r.nx:3d} Re={r.re:<7g} c0/U={c0:<4s} "
             f"cfl={r.cfl:<4g} perturbation={r.perturbation:<4g} dx: "
             + ("stable" if row["stable"] else f"UNSTABLE at step {row['step']}: {row['cause']}")
-            + f", deepest wall excursion {row['wall_excursion_dx']:+.3f} dx"
+            + (f", deepest wall excursion {row['wall_excursion_dx']:+.3f} dx"
+               if np.isfinite(row["wall_excursion_dx"])
+               else ", no wall excursion measured (no walls, or no frames)")
             + f" ({row['seconds']:.1f} s)")
     summary = {"runs": len(rows), "unstable": sum(not r["stable"] for r in rows),
                "defaults_stable": all(r["stable"] for r in rows if r["axis"] == "default"),
