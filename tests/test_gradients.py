@@ -71,10 +71,8 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
     and across them. ``"adjoint"`` stores each step's carry without its neighbour indices
     and rebuilds the list in the reverse pass where the forward pass had: walking back from
     the end, every step gets the very list it had going forward."""
-    ref = problem[3]
-    scene, state, params = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)
-    params = eqx.tree_at(lambda p: (p.alpha, p.beta), params,
-                         (jnp.asarray(0.1), jnp.asarray(0.2)))
+    _, state, params, ref = problem  # the fixture's start and parameters (alpha, beta on)
+    scene = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)[0]  # its own cut-off
     small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
     step, carry = make_step(small), initialise(small, state, params)
     carries = []

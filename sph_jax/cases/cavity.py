@@ -259,9 +259,9 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         fluid_lo=(0.0,) * dim, fluid_hi=(length,) * dim,
         escape_margin=0.5 * dx,  # through the wall: past its first particle row
     )
-    # a perturbed start is disordered already: allocate's margin covers it
-    scene = nbl.allocate(override(scene, scene_options, "cavity"), x,
-                         neighbour_multiplier=DISORDER_MARGIN if perturbation == 0 else 1.1)
+    # a perturbed start is disordered already: allocate's own margin covers it
+    room = {"neighbour_multiplier": DISORDER_MARGIN} if perturbation == 0 else {}
+    scene = nbl.allocate(override(scene, scene_options, "cavity"), x, **room)
     params = Params(
         h=h, c0=c0, nu=nu, rho0=rho0, lid_velocity=lid_velocity, dt=1.0,
         body_force=np.zeros(dim), p_background=pb_factor * rho0 * c0**2,
