@@ -57,6 +57,8 @@ def test_cli_writes_every_output(tmp_path):
     for f in ("summary.json", "final_state.npz", "centrelines.csv", "centrelines.png",
               "flow.png", "kinetic_energy.png", "vtk/frame.pvd"):
         assert (out / f).exists(), f
+    # the profiles' header names the sampling they were made with (the quadratic fit)
+    assert "fit of degree 2" in (out / "centrelines.csv").read_text().splitlines()[0]
     s = json.loads((out / "summary.json").read_text())
     for key in ("re", "nx", "scheme", "n_fluid", "n_wall", "dt", "n_steps", "t_end",
                 "compile_s", "run_s", "steady", "vortex_centre", "psi_min"):

@@ -256,7 +256,7 @@ def analyse_cavity(scene, states, params, *, re, length=1.0, lid_velocity=1.0, n
                                np.concatenate(xs_all), length=length, order=order, extended=True)
     u_all = np.split(u_all / lid_velocity, np.cumsum([len(y) for y in ys_all])[:-1])
     v_all = np.split(v_all / lid_velocity, np.cumsum([len(x) for x in xs_all])[:-1])
-    out = {"fine": {"s": fine, "u": u_all[0], "v": v_all[0]}}
+    out = {"fine": {"s": fine, "u": u_all[0], "v": v_all[0]}, "sampling_order": int(order)}
     errors = {}
     for k, (name, ref) in enumerate(refs.items(), start=1):
         (ys, ur), (xs, vr) = ref["u"], ref["v"]

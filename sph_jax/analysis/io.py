@@ -27,10 +27,15 @@ def save_final_state(path, state, **scalars):
 
 
 def write_centrelines_csv(path, analysis):
-    """Fine centrelines u(y) at x = 0.5 and v(x) at y = 0.5 (nondimensional)."""
+    """Fine centrelines u(y) at x = 0.5 and v(x) at y = 0.5 (nondimensional); the header
+    names the sampling (``analysis["sampling_order"]``: 0 Shepard's kernel average, 1 or 2
+    the moving-least-squares fit of that degree, ``interpolation.sample_velocity``)."""
     f = analysis["fine"]
+    order = analysis.get("sampling_order")
+    how = ("sampling unrecorded" if order is None else "Shepard kernel average" if order == 0
+           else f"moving-least-squares fit of degree {order}")
     with open(path, "w") as fh:
-        fh.write("# u(y) on x=0.5 and v(x) on y=0.5, SPH Shepard interpolation, "
+        fh.write(f"# u(y) on x=0.5 and v(x) on y=0.5, SPH velocities by {how}, "
                  "time-averaged; s is y for u and x for v\n")
         fh.write("s,u,v\n")
         for s, u, v in zip(f["s"], f["u"], f["v"]):
