@@ -261,6 +261,14 @@ def _accuracy(a) -> int:
         cases = None if a.cases is None else [_case(c) for c in a.cases]
         accuracy.convergence(a.out, configs=a.configs, **({"cases": cases} if cases else {}))
         print(f"wrote {a.out}/convergence.json, convergence.md and error_vs_time.png")
+    elif a.study == "effective-re":
+        if not a.runs:
+            raise ValueError("effective-re needs --runs DIR [DIR ...], got none")
+        for run in a.runs:
+            f = accuracy.effective_reynolds_of_run(run, a.res and accuracy.re_range(*a.res))
+            print(f"{run}: Re {f['re']:g}, effective Re {f['re_eff']:.1f} (excess viscosity "
+                  f"{f['nu_num']:.3g} U L); residual at Re {f['re_nearest']:.4g}: u RMS "
+                  f"{f['u_rms']:.4f}, v RMS {f['v_rms']:.4f}")
     else:
         from .analysis import converged
 
@@ -341,7 +349,7 @@ def parser() -> argparse.ArgumentParser:
                    help="re-render report.md and the figures from OUT/report.json, no runs")
     acc = sub.add_parser("accuracy", help="errors against the converged solution: the error "
                          "budget, the convergence study, or the reference table itself")
-    acc.add_argument("study", choices=["budget", "convergence", "reference"])
+    acc.add_argument("study", choices=["budget", "convergence", "reference", "effective-re"])
     acc.add_argument("--out", default="accuracy_out")
     acc.add_argument("--variants", nargs="+", default=None,
                      help="budget: names in sph_jax.studies.accuracy.BUDGET (default all)")
@@ -353,6 +361,11 @@ def parser() -> argparse.ArgumentParser:
                      help="reference: the three finite-difference grids (cells per side)")
     acc.add_argument("--table", default="cavity_converged.csv",
                      help="reference: where to write the table")
+    acc.add_argument("--runs", nargs="+", default=None, metavar="DIR",
+                     help="effective-re: cavity output directories (their centrelines.csv)")
+    acc.add_argument("--res", type=float, nargs=3, default=None, metavar=("FROM", "TO", "STEP"),
+                     help="effective-re: the Reynolds numbers to fit, FROM to TO by STEP "
+                          "(default 0.7 Re to 1.05 Re of each run, 15 values)")
     return ap
 
 

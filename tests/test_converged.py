@@ -86,3 +86,24 @@ def test_converged_rejects_bad_input():
         refs.converged(100, stations="some")
     with pytest.raises(ValueError, match="n must be an even"):
         fd.solve_cavity(7, [0.0])
+
+
+def test_effective_reynolds_recovers_the_reynolds_number_of_a_solution():
+    # Profiles of a finer grid's Re = 80 solution, fitted on a coarser grid over 60..100:
+    # the fit must land on 80 (within the coarse grid's own error), and a viscosity-like
+    # error must show as a lower Re.
+    from sph_jax.studies.accuracy import effective_reynolds
+
+    s = np.linspace(0.0, 1.0, 41)
+    fine = fd.solve_cavity(48, fd.continuation([60.0, 80.0]))
+    for re in (80.0, 60.0):
+        psi = fine[re][0]
+        f = effective_reynolds(s, fd.centreline_u(psi, s), fd.centreline_v(psi, s),
+                               np.arange(50.0, 101.0, 10.0), n_fd=32)
+        assert abs(f["re_eff"] - re) < 0.03 * re, f
+        assert f["u_rms"] < 0.01 and f["v_rms"] < 0.01, f
+    with pytest.raises(ValueError, match="res must be"):
+        effective_reynolds(s, s, s, [10.0, 20.0], n_fd=16)
+    with pytest.raises(ValueError, match="outside res"):
+        effective_reynolds(s, fd.centreline_u(psi, s), fd.centreline_v(psi, s),
+                           [200.0, 250.0, 300.0], n_fd=16)

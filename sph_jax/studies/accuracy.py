@@ -27,7 +27,8 @@ import time
 import numpy as np
 
 __all__ = ["BUDGET", "CONFIGS", "CASES", "budget", "convergence", "sampling_error", "run_one",
-           "ERROR_KEYS"]
+           "ERROR_KEYS", "effective_reynolds", "effective_reynolds_of_run",
+           "re_range"]
 
 ERROR_KEYS = ("converged_u_rms", "converged_v_rms", "converged_u_max", "converged_v_max",
               "converged_vortex_distance", "converged_psi_min_rel", "ghia_u_rms", "ghia_v_rms")
@@ -122,6 +123,67 @@ def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: i
             "vortex_distance": float(np.hypot(a["vortex_centre"][0] - xc,
                                               a["vortex_centre"][1] - yc)),
             "psi_min_rel": float((a["psi_min"] - pm) / abs(pm))}
+
+
+def effective_reynolds(s, u, v, res, *, n_fd: int = 128) -> dict:
+    """The Reynolds number whose steady cavity the centrelines fit best: a measure of a
+    run's numerical dissipation.
+
+    ``u`` (on x = L/2, at heights ``s``) and ``v`` (on y = L/2, at ``s`` along x), in units
+    of L and U, are compared with the finite-difference solution on an ``n_fd``-cell grid
+    (``analysis.converged.solve_cavity``) at each Re of ``res`` (increasing, uniformly
+    spaced, at least 3); the misfit e(Re)^2 = mean (u - u_Re)^2 + mean (v - v_Re)^2 is
+    minimised by the parabola through the best grid point and its neighbours. A scheme
+    whose only error is an excess viscosity nu_num fits Re_eff = U L / (nu + nu_num) with a
+    small residual; the residual is the part of the error that no Reynolds number explains.
+    Returns ``re_eff``, the residual RMS ``u_rms`` / ``v_rms`` at the nearest Re of ``res``,
+    and ``misfit`` (e at each Re).
+    """
+    from ..analysis import converged as fd
+
+    res = np.asarray(res, float)
+    steps = np.diff(res)
+    if len(res) < 3 or np.any(steps <= 0) or not np.allclose(steps, steps[0]):
+        raise ValueError(f"res must be at least 3 increasing, uniformly spaced Reynolds "
+                         f"numbers, got res={res.tolist()!r}")
+    s, u, v = (np.asarray(a, float) for a in (s, u, v))
+    sols = fd.solve_cavity(n_fd, fd.continuation(res))
+    du = [u - fd.centreline_u(sols[float(r)][0], s) for r in res]
+    dv = [v - fd.centreline_v(sols[float(r)][0], s) for r in res]
+    e2 = np.array([np.mean(a**2) + np.mean(b**2) for a, b in zip(du, dv)])
+    k = int(np.clip(np.argmin(e2), 1, len(res) - 2))
+    y0, y1, y2 = e2[k - 1:k + 2]
+    curv = y0 - 2 * y1 + y2
+    shift = 0.5 * (y0 - y2) / curv if curv > 0 else 0.0
+    re_eff = float(res[k] + steps[0] * shift)
+    if not res[0] <= re_eff <= res[-1]:
+        raise ValueError(f"the best fit lies outside res={res.tolist()!r} (at Re about "
+                         f"{re_eff:.0f}): widen the range")
+    near = int(np.argmin(np.abs(res - re_eff)))
+    return {"re_eff": re_eff, "u_rms": float(np.sqrt(np.mean(du[near] ** 2))),
+            "v_rms": float(np.sqrt(np.mean(dv[near] ** 2))), "re_nearest": float(res[near]),
+            "res": res.tolist(), "misfit": np.sqrt(e2).tolist()}
+
+
+def re_range(start: float, stop: float, step: float) -> np.ndarray:
+    """Reynolds numbers ``start`` to ``stop`` (included) by ``step``."""
+    return np.arange(start, stop + 0.5 * step, step)
+
+
+def effective_reynolds_of_run(run_dir, res=None, *, n_fd: int = 128) -> dict:
+    """``effective_reynolds`` of a cavity job's ``centrelines.csv`` (time-averaged
+    profiles); ``res`` None: 15 values from 0.7 to 1.05 times the run's Re. Adds the run's
+    ``re`` and the excess viscosity ``nu_num = 1 / re_eff - 1 / re`` in units of U L."""
+    run = pathlib.Path(run_dir)
+    a = np.loadtxt(run / "centrelines.csv", delimiter=",", skiprows=2)
+    re = json.loads((run / "run.json").read_text())["settings"]["re"]
+    if res is None:
+        if not re:
+            raise ValueError(f"the run in {run_dir} is Stokes flow (re=0): no effective Re")
+        res = np.linspace(0.7 * re, 1.05 * re, 15)
+    out = effective_reynolds(a[:, 0], a[:, 1], a[:, 2], res, n_fd=n_fd)
+    out.update(re=re, nu_num=(1.0 / out["re_eff"] - 1.0 / re) if re else None)
+    return out
 
 
 def _table(rows, first_col):
