@@ -56,6 +56,26 @@ def test_linear_wall_velocity_continues_a_linear_shear_through_the_walls():
     assert errs["adami"] > 0.2 / 24, errs  # a fraction of a spacing's worth of shear
 
 
+def test_quadratic_wall_velocity_continues_a_curved_boundary_layer_through_the_walls():
+    """u = y^2: quadratic in the depth behind the bottom wall (u_w = 0) and the lid (U = 1),
+    as a boundary layer is. The "quadratic" wall velocity of the two layers within 2 dx is
+    the profile's own value at each particle's depth; the "linear" one misses the curvature
+    by a fraction of (layer depth)^2 (deeper layers reach too few fluid rows to fix a
+    curvature and blend to the linear profile)."""
+    errs = {}
+    for wv in ("quadratic", "linear"):
+        scene, state, params = cavity.setup(re=100.0, nx=24)
+        state = _with_velocity(state, scene.n_fluid,
+                               lambda x, y: np.stack([y**2, 0.0 * y], 1))
+        v = np.asarray(mirrored_wall_velocity(scene, state, params, form=wv))[scene.n_fluid:]
+        xw = np.asarray(state.x[scene.n_fluid:])
+        depth = np.maximum(-xw[:, 1], xw[:, 1] - 1.0)
+        away = (xw[:, 0] > 0.2) & (xw[:, 0] < 0.8) & (depth > 0) & (depth < 2.0 / 24)
+        errs[wv] = np.abs(v[away, 0] - xw[away, 1] ** 2).max()
+    assert errs["quadratic"] < 1e-5, errs
+    assert errs["linear"] > 0.5 * (1.5 / 24) ** 2, errs
+
+
 def test_post_processing_error_of_a_converged_field_is_small():
     """The converged field (finite differences, n = 64) on the nx = 30 particles, analysed
     as a run is: the centreline, centre and psi_min errors of the sampling alone."""
@@ -66,7 +86,7 @@ def test_post_processing_error_of_a_converged_field_is_small():
     assert shepard["u_rms"] > 2 * e["u_rms"], (shepard, e)
 
 
-@pytest.mark.parametrize("wv", ["linear", "mirror"])
+@pytest.mark.parametrize("wv", ["linear", "quadratic", "mirror"])
 def test_poiseuille_with_each_wall_velocity(wv):
     """Start-up and steady Poiseuille flow against the series solution with each no-slip
     wall velocity, at least as close as Adami's."""

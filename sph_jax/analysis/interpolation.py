@@ -42,7 +42,14 @@ from ..engine.core import Params, Scene, State
 from ..engine.neighbours import candidates_at, displacement, gather
 from ..engine.rates import SHEPARD_FLOOR, wall_box, wall_velocity
 from ..engine.validation import check_params, check_shapes
-from ..physics.boundary import linear_wall_velocity, no_slip_velocity, wall_surface
+from ..physics.boundary import (
+    QUADRATIC_WEIGHT,
+    face_interior,
+    linear_wall_velocity,
+    no_slip_velocity,
+    quadratic_wall_velocity,
+    wall_surface,
+)
 from ..physics.kernels import get_kernel
 from ..physics.terms import wall_pair_geometry
 
@@ -79,15 +86,17 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     the wall: ``form="linear"`` (default, whatever the solver uses: the linear profile
     through the wall velocity, ``boundary.linear_wall_velocity``, on which the quadratic
     fit's error at the walls depends: 0.0004 U against 0.004 with ``"adami"`` for a
-    converged field at nx = 30) or ``"adami"`` (2 v_prescribed - Shepard mean of fluid).
+    converged field at nx = 30), ``"quadratic"`` (``boundary.quadratic_wall_velocity``, the
+    solver's ``Scene.wall_velocity="quadratic"``) or ``"adami"`` (2 v_prescribed - Shepard
+    mean of fluid).
     ``search``: the fluid neighbours from the grid (default) or all fluid particles
     (``"all"``); a grid that cannot hold them all gives NaN wall velocities (``_reach``).
 
     Virtual walls (``wall_model="virtual"``) sit on the wall line and carry
     their prescribed velocity as they are.
     """
-    if form not in ("linear", "adami"):
-        raise ValueError(f"form must be 'linear' or 'adami', got form={form!r}")
+    if form not in ("linear", "quadratic", "adami"):
+        raise ValueError(f"form must be 'linear', 'quadratic' or 'adami', got form={form!r}")
     kern = get_kernel(scene.kernel)
     nf = scene.n_fluid
     if scene.n == nf:
@@ -101,12 +110,20 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     wv = jnp.einsum("wk,wkd->wd", w, gather(state.v[:nf], j))
     vw = wall_velocity(scene, state.kind[nf:], params)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
-    if form == "linear":
+    if form in ("linear", "quadratic"):
         normal, d_w = wall_surface(xw, *wall_box(scene, xw.dtype))
         d_f = jnp.einsum("wkd,wd->wk", d_wf, normal) - d_w[:, None]
         d_min = 0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim)
-        v_w = linear_wall_velocity(w.sum(1), wv, jnp.sum(w * d_f, axis=1), d_w,
-                                   vw, d_min=d_min, floor=floor)
+        if form == "quadratic":
+            reach = kern.support * params.h
+            w_full = QUADRATIC_WEIGHT * kern.w(jnp.zeros((), xw.dtype), params.h, scene.dim)
+            v_w = quadratic_wall_velocity(w, d_f, gather(state.v[:nf], j), d_w, vw,
+                                          d_min=d_min, floor=floor, w_full=w_full,
+                                          interior=face_interior(xw, *wall_box(scene, xw.dtype),
+                                                                 reach))
+        else:
+            v_w = linear_wall_velocity(w.sum(1), wv, jnp.sum(w * d_f, axis=1), d_w,
+                                       vw, d_min=d_min, floor=floor)
     else:
         v_w = no_slip_velocity(w.sum(1), wv, vw, floor=floor)
     return jnp.concatenate([state.v[:nf], jnp.where(ok, v_w, jnp.nan)])

@@ -138,7 +138,7 @@ EQUATIONS_OF_STATE = ("tait", "artificial")
 INTEGRATORS = ("kdk", "leapfrog", "euler")
 SMOOTHING_LENGTHS = ("constant", "density", "rate")
 XSPH_FORMS = ("advection", "velocity")
-WALL_VELOCITIES = ("adami", "linear", "mirror")
+WALL_VELOCITIES = ("adami", "linear", "quadratic", "mirror")
 DENSITY_DIFFUSIONS = ("none", "molteni", "fourtakas")
 
 
@@ -232,11 +232,13 @@ class Scene:
         of the fluid's, Adami 2012 eq. 23), "linear" (one per wall particle, from the
         linear profile through the wall velocity that its fluid neighbours' mean velocity
         and mean distance define, ``boundary.linear_wall_velocity``; also what the
-        profiles are sampled with) or "mirror" (per pair, the fluid particle's
-        velocity reflected through the wall surface at the pair's distances,
-        v_j = v_wall + (v_wall - v_i) d_j / d_i, Morris, Fox & Zhu 1997 sec. 3.3:
-        exact for a linear profile; the wall surfaces are the faces of the
-        ``fluid_lo``-``fluid_hi`` box on walled axes).
+        profiles are sampled with), "quadratic" (one per wall particle, the weighted
+        least-squares quadratic through the wall velocity continued to its depth,
+        ``boundary.quadratic_wall_velocity``: exact for a curved boundary layer) or
+        "mirror" (per pair, the fluid particle's velocity reflected through the wall
+        surface at the pair's distances, v_j = v_wall + (v_wall - v_i) d_j / d_i, Morris,
+        Fox & Zhu 1997 sec. 3.3: exact for a linear profile; the wall surfaces are the
+        faces of the ``fluid_lo``-``fluid_hi`` box on walled axes).
       tension: whether a pressure may fall below the reference pressure p(rho0) (the
         ambient pressure at a free surface). ``False`` floors the fluid's density at rho0
         and its pressure and the walls' extrapolated pressure at p(rho0): a free-surface

@@ -15,11 +15,14 @@ import jax.numpy as jnp
 
 from ..physics import eos
 from ..physics.boundary import (
+    QUADRATIC_WEIGHT,
     extrapolate_wall_pressure,
     extrapolate_wall_tensor,
     extrapolate_wall_velocity,
+    face_interior,
     linear_wall_velocity,
     mirror_wall_velocity_pair,
+    quadratic_wall_velocity,
     wall_surface,
 )
 from ..physics.corrections import (
@@ -75,11 +78,18 @@ def wall_box(scene: Scene, dtype):
     return lo, hi, tuple(not p for p in scene.periodic)
 
 
-def _linear_wall_velocity(scene, x_w, pw, fluid_mask, v_f, v_wall, floor, d_min):
-    """``Scene.wall_velocity`` "linear" (``boundary.linear_wall_velocity``) of the wall rows."""
+def _linear_wall_velocity(scene, x_w, pw, fluid_mask, v_f, v_wall, floor, d_min, h):
+    """``Scene.wall_velocity`` "linear" or "quadratic" (``boundary.linear_wall_velocity``,
+    ``boundary.quadratic_wall_velocity``) of the wall rows."""
     normal, d_w = wall_surface(x_w, *wall_box(scene, x_w.dtype))
     d_f = -jnp.einsum("tkd,td->tk", pw.xij, normal) - d_w[:, None]  # fluid's depth in front
     w = jnp.where(fluid_mask, pw.w, 0.0)
+    if scene.wall_velocity == "quadratic":
+        reach = get_kernel(scene.kernel).support * h
+        interior = face_interior(x_w, *wall_box(scene, x_w.dtype), reach)
+        w_full = QUADRATIC_WEIGHT * get_kernel(scene.kernel).w(jnp.zeros_like(h), h, scene.dim)
+        return quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, d_min=d_min, floor=floor,
+                                       w_full=w_full, interior=interior)
     return linear_wall_velocity(w.sum(1), jnp.einsum("tk,tkd->td", w, v_f),
                                 jnp.sum(w * d_f, axis=1), d_w, v_wall, d_min=d_min, floor=floor)
 
@@ -259,9 +269,10 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
         if not scene.tension:  # Scene.tension: walls do not pull on the fluid
             p_w = jnp.maximum(p_w, p_ref)
         rho_w = eos.density_from_pressure(scene, p_w, params)
-        if scene.wall_velocity == "linear":
+        if scene.wall_velocity in ("linear", "quadratic"):
             v_w = _linear_wall_velocity(scene, x[nf:], pw, fluid_mask, g[..., 2:], v_wall,
-                                        floor, 0.25 * (m[nf:] / params.rho0) ** (1 / dim))
+                                        floor, 0.25 * (m[nf:] / params.rho0) ** (1 / dim),
+                                        params.h)
         else:
             v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
     elif pw is not None:  # virtual particles: own summed density, prescribed velocity

@@ -28,7 +28,16 @@ from .terms import Pairs
 
 __all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity",
            "extrapolate_wall_tensor", "mirror_wall_velocity_pair", "wall_surface",
-           "linear_wall_velocity"]
+           "linear_wall_velocity", "quadratic_wall_velocity", "QUADRATIC_SPREAD",
+           "QUADRATIC_WEIGHT", "face_interior"]
+
+# Below this spread of its fluid neighbours' depths, 1 - S3^2 / (S2 S4) (0: all at one
+# depth), a wall particle's curvature is undetermined and quadratic_wall_velocity blends to
+# the linear profile (fully linear at 0, fully quadratic from QUADRATIC_SPREAD up).
+QUADRATIC_SPREAD = 0.1
+# The weight sum sum_f W_wf, in units of W(0, h), from which the quadratic fit counts fully
+# (below it in proportion).
+QUADRATIC_WEIGHT = 0.2
 
 
 def _shepard(pairs: Pairs, fluid_mask):
@@ -163,3 +172,70 @@ def linear_wall_velocity(w_sum, wv_sum, wd_sum, d_w, v_wall, *, d_min, floor=0.0
     v_mean = _mean(wv_sum, w_sum, v_wall, floor)
     d_mean = _mean(wd_sum, w_sum, d_w, floor)
     return v_wall + (d_w / jnp.maximum(d_mean, d_min))[:, None] * (v_wall - v_mean)
+
+
+def face_interior(x_w, lo, hi, walled, radius):
+    """``(Tw,)`` in [0, 1]: how far wall particles are from the edges of their wall face, in
+    units of ``radius`` (0 behind a corner or on a face's edge, 1 from ``radius`` inwards).
+
+    A wall particle's face is the one it lies behind (the axis on which it is outside the box
+    [lo, hi] furthest); its distance to the face's edges is the smallest distance, along the
+    face's other walled axes, to the box's bounds (negative outside them: behind a corner).
+    """
+    walled = jnp.asarray(walled)
+    out = jnp.where(walled, jnp.maximum(lo - x_w, x_w - hi), -jnp.inf)  # > 0 outside
+    face = jnp.argmax(out, axis=-1)
+    inside = jnp.where(walled, jnp.minimum(x_w - lo, hi - x_w), jnp.inf)  # < 0 outside
+    inside = jnp.where(jnp.arange(x_w.shape[-1]) == face[..., None], jnp.inf, inside)
+    return jnp.clip(jnp.min(inside, axis=-1) / radius, 0.0, 1.0)
+
+
+def quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, *, d_min, w_full, floor=0.0,
+                            interior=1.0):
+    """No-slip velocity of wall particles from a quadratic profile through the wall velocity.
+
+    The fluid neighbours' velocities are fitted, weighted by W_wf, by
+    v = v_wall + G d + C d^2 (least squares through v_wall at the wall surface, d the depth in
+    front of it), and the profile is continued to the wall particle's depth behind it:
+
+        v_w = v_wall - G d_w + C d_w^2,
+
+    exact for any quadratic profile (``linear_wall_velocity`` is exact for a linear one: on a
+    curved boundary layer, e.g. under a lid, its error grows with d_w times the support, so
+    it under-drives the flow more the wider the kernel). Where the depths are too alike to
+    fix C (spread below ``QUADRATIC_SPREAD``: deep layers that reach one fluid row, a wall
+    out of reach) it blends to the linear profile, and with no fluid neighbour to v_wall;
+    the fit is trusted in proportion to sum_f W / ``w_full`` up to 1 (deep layers that only
+    the kernel tails of a few fluid particles reach keep the linear profile); ``interior``
+    (``face_interior``, 0 to 1) blends it to the linear profile near a face's
+    edges: there the flow also varies along the wall (at the lid's corners it is singular),
+    and a fit in the depth alone takes that variation for curvature (at Re = 100, nx = 50
+    the side walls' deeper layers under the lid got ghost velocities of 30-70 U, and fluid
+    left the box at t = 0.4 L/U).
+    Moments ``S_k = sum_f W d^k``, normal equations [S2 S3; S3 S4] [G; C] = [R1; R2],
+    ``R_k = sum_f W d^k (v_f - v_wall)`` (e.g. Lancaster & Salkauskas 1981, MLS).
+
+    Args: w ``(Tw, K)`` weights (0 for non-fluid slots); d_f ``(Tw, K)`` fluid depths;
+    v_f ``(Tw, K, dim)``; d_w ``(Tw,)``; v_wall ``(Tw, dim)``; d_min: floor of the mean
+    depth; w_full: the weight sum from which the fit counts fully; floor: the module note's
+    Shepard floor; interior: scalar or ``(Tw,)``.
+    Returns ``(Tw, dim)``.
+    """
+    dv = v_f - v_wall[:, None, :]
+    s1, s2, s3, s4 = (jnp.sum(w * d_f**k, axis=1) for k in (1, 2, 3, 4))
+    r1 = jnp.einsum("tk,tkd->td", w * d_f, dv)
+    r2 = jnp.einsum("tk,tkd->td", w * d_f**2, dv)
+    det = s2 * s4 - s3**2
+    scale = s2 * s4
+    spread = jnp.where(scale > 0, det / jnp.where(scale > 0, scale, 1.0), 0.0)
+    w_sum = jnp.sum(w, axis=1)
+    blend = (jnp.clip(spread / QUADRATIC_SPREAD, 0.0, 1.0) * interior
+             * jnp.clip(w_sum / w_full, 0.0, 1.0))
+    safe = jnp.where(blend > 0, det, 1.0)[:, None]
+    g_q = (s4[:, None] * r1 - s3[:, None] * r2) / safe
+    c_q = (s2[:, None] * r2 - s3[:, None] * r1) / safe
+    quad = v_wall - g_q * d_w[:, None] + c_q * (d_w**2)[:, None]
+    lin = linear_wall_velocity(w_sum, jnp.einsum("tk,tkd->td", w, v_f), s1, d_w,
+                               v_wall, d_min=d_min, floor=floor)
+    b = blend[:, None]
+    return jnp.where(b > 0, b * quad + (1.0 - b) * lin, lin)
