@@ -15,9 +15,11 @@ from sph_jax.cli import main
 def test_setup_counts_and_kinds():
     scene, state, params = cavity.setup(re=100.0, nx=20)
     assert scene.n_fluid == 400
-    # 4 layers for the quintic's support 3 h = 3.6 dx (h = 1.2 dx); 3 at h = dx
+    # 4 layers for Wendland C4's support 2 h = 4 dx (h = 2 dx); 3 for the quintic's
+    # 3 h = 3 dx at h = dx
+    assert scene.kernel == "wendland_c4" and scene.wall_velocity == "quadratic"
     assert scene.n_wall + scene.n_moving == 28 * 28 - 400
-    s1, _, _ = cavity.setup(re=100.0, nx=20, h_factor=1.0)
+    s1, _, _ = cavity.setup(re=100.0, nx=20, kernel="quintic", h_factor=1.0)
     assert s1.n_wall + s1.n_moving == 26 * 26 - 400
     kind = np.asarray(state.kind)
     x = np.asarray(state.x)

@@ -5,14 +5,15 @@ The unit square [0, L]^2 filled with fluid on a cell-centred lattice of
 (Adami et al. 2012). The wall particles above y = L form the lid, moving at
 ``U`` in +x. Nondimensional units U = L = rho0 = 1 by default, Re = U L / nu.
 
-Default method ("modern"): quintic spline with h = 1.2 dx (``MODERN_H_FACTOR``; support
-3.6 dx, 4 wall layers), summation density, linear equation of state with c0 = 10 U,
-Morris viscosity with the walls' velocity continued linearly through the wall
-(``Scene.wall_velocity="linear"``: against the converged solution at Re = 100, nx = 50,
-centreline RMS u 0.0075 -> 0.0055, v 0.0045 -> 0.0040, vortex centre 0.0028 -> 0.0017
-from Adami 2012's mirror, at the same cost; ``studies.accuracy``), transport-velocity
-formulation with p_b = rho0 c0^2, kick-drift-kick at 0.9 of the stable dt (notes in
-``docs/physics-notes.md``).
+Default method ("modern"): Wendland C4 with h = 2 dx in 2-D (``MODERN_DEFAULTS``; support
+4 dx, 4 wall layers; the quintic spline at h = 1.2 dx in 3-D), summation density, linear
+equation of state with c0 = 10 U, Morris viscosity with the walls' velocity continued
+through the wall along the quadratic that fits the fluid's velocities
+(``Scene.wall_velocity="quadratic"``; in 3-D the linear profile, "linear", which against
+the converged solution at Re = 100, nx = 50 took the centreline RMS u 0.0075 -> 0.0055, v
+0.0045 -> 0.0040 and the vortex centre 0.0028 -> 0.0017 from Adami 2012's mirror, at the
+same cost; ``studies.accuracy``), transport-velocity formulation with p_b = rho0 c0^2,
+kick-drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
 
 ``scheme="thesis"`` is the seed thesis's set-up (chapter 5.3, after Liu & Liu
 2003 sec. 4.5): L = 1e-3 m, water, 40 x 40 fluid particles and one layer of
@@ -97,16 +98,27 @@ from ._lattice import (
     with_dt,
 )
 
-__all__ = ["setup", "setup_thesis", "MODERN_H_FACTOR", "sound_speed_factor",
+__all__ = ["setup", "setup_thesis", "MODERN_H_FACTOR", "MODERN_DEFAULTS", "modern_kernel",
+           "sound_speed_factor",
            "thesis_sound_speed_factor",
            "GHIA_VORTEX_RE100", "SCHEMES", "CUBE_PERTURBATION", "DISORDER_MARGIN"]
 
 SCHEMES = ("modern", "thesis")
-# h / dx of the modern scheme. Against the converged solution at Re = 100, nx = 50 (linear
-# wall velocity, studies.accuracy): h = 1.2 dx gave centreline RMS u 0.0038, v 0.0020, vortex
-# centre 0.0004, psi_min 1.1 % weak; h = dx gave 0.0055, 0.0040, 0.0017, 2.4 %: with ~41
-# neighbours instead of ~28 the kernel sums and the particle noise are both smaller.
-MODERN_H_FACTOR = 1.2
+# Kernel, h / dx and wall velocity of the modern scheme, by dimension (``modern_kernel``).
+# 2-D: Wendland C4 at h = 2 dx (support 4 dx, ~50 neighbours, 4 wall layers) with the
+# quadratic wall velocity (``Scene.wall_velocity="quadratic"``). SPH's particle noise drains
+# the mean flow like an excess viscosity and the wider kernel's smoother sums lower it, but
+# under the lid the linear wall velocity's error grows with the support (it misses the
+# boundary layer's curvature): the two together. Re = 400, nx = 50, t = 40 L/U (averages
+# over the last 20), against the converged solution (u RMS, v RMS, centre, psi_min; the
+# effective Re of ``studies.accuracy.effective_reynolds``): quintic, h = 1.2 dx, linear walls
+# 0.0176, 0.0199, 0.0115, 1.68 % weak, Re_eff 349; Wendland C4, h = 2 dx, linear walls
+# 0.0161, 0.0157, 0.0077, 1.16 % weak, Re_eff 370; with quadratic walls see
+# docs/validation.md ("Numerical dissipation"). 3-D keeps the quintic at h = 1.2 dx and the
+# linear wall velocity (not measured with the new ones).
+MODERN_DEFAULTS = {2: {"kernel": "wendland_c4", "h_factor": 2.0, "wall_velocity": "quadratic"},
+                   3: {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear"}}
+MODERN_H_FACTOR = MODERN_DEFAULTS[2]["h_factor"]  # the 2-D default (the cavity's)
 CUBE_PERTURBATION = 0.1  # the cube's random start off the lattice, in dx (setup_modern)
 # The modern scheme's neighbour list over a lattice start: its particles leave the lattice
 # within the first L/U, and the fullest row of the disordered flow then holds up to 1.21x the
@@ -185,8 +197,15 @@ def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", *
     return setup_modern(re, 50 if nx is None else nx, **options)
 
 
-def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
-          h_factor: float = MODERN_H_FACTOR, c0_factor: float | None = None, pb_factor: float = 1.0,
+def modern_kernel(dim: int = 2) -> tuple[str, float]:
+    """The modern scheme's default (kernel name, h / dx) in ``dim`` dimensions."""
+    if dim not in MODERN_DEFAULTS:
+        raise ValueError(f"dim must be one of {list(MODERN_DEFAULTS)}, got dim={dim!r}")
+    return MODERN_DEFAULTS[dim]["kernel"], MODERN_DEFAULTS[dim]["h_factor"]
+
+
+def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
+          h_factor: float | None = None, c0_factor: float | None = None, pb_factor: float = 1.0,
           cfl: float = 0.9, length: float = 1.0, lid_velocity: float = 1.0,
           rho0: float = 1.0, density: str = "summation", transport_velocity: bool = True,
           pressure_form: str = "adami", gamma: float = 1.0, skin_factor: float = 0.3,
@@ -205,7 +224,8 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         where the kernel's gradient (and so their repulsion) vanishes, and stuck together
         (nx = 12, Re = 100: ``Status.COINCIDENT`` at t = 6.5 L/U, a pair 0.009 dx apart on
         z = L/2). A start off the lattice breaks the pairing.
-      kernel, h_factor: kernel name and h / dx.
+      kernel, h_factor: kernel name and h / dx; None: ``modern_kernel(dim)`` (Wendland C4
+        at h = 2 dx in 2-D, the quintic spline at h = 1.2 dx in 3-D).
       c0_factor: c0 / U; ``None`` (default) applies ``sound_speed_factor``
         (10 at Re = 100 up to nx = 100, more at low Re).
       pb_factor: transport-velocity background pressure / (rho0 c0^2).
@@ -219,6 +239,8 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
     """
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
+    kernel = modern_kernel(dim)[0] if kernel is None else kernel
+    h_factor = modern_kernel(dim)[1] if h_factor is None else h_factor
     for name, val in (("h_factor", h_factor), ("cfl", cfl), ("length", length),
                       ("lid_velocity", lid_velocity), ("rho0", rho0)):
         positive(name, val)
@@ -254,7 +276,7 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str = "quintic",
         box_lo=(lo,) * dim, box_hi=(hi,) * dim, periodic=(False,) * dim, kernel=kernel,
         h_max=h_max_for(h), skin=skin_factor * dx, density=density, pressure_form=pressure_form,
         viscosity=True, transport_velocity=transport_velocity, body_force=False,
-        wall_model="adami", wall_velocity="linear", gamma=gamma,
+        wall_model="adami", wall_velocity=MODERN_DEFAULTS[dim]["wall_velocity"], gamma=gamma,
         lid_direction=(1.0,) + (0.0,) * (dim - 1),
         fluid_lo=(0.0,) * dim, fluid_hi=(length,) * dim,
         escape_margin=0.5 * dx,  # through the wall: past its first particle row

@@ -65,6 +65,7 @@ Rules (``CavityJob.plan``; the case itself is ``cases.cavity.setup``):
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 
@@ -173,6 +174,7 @@ class CavitySettings:
     profile_atol: float | None = None
     average_time: float | None = None
     options: dict = dataclasses.field(default_factory=dict)
+    dim: ClassVar[int] = 2  # the geometry's dimension (the cube's settings: 3)
 
     def __post_init__(self):
         if not (isinstance(self.re, (int, float)) and np.isfinite(self.re) and self.re >= 0):
@@ -211,7 +213,8 @@ class CavitySettings:
         pressure variations of inertia and of viscosity over rho0 c0^2 (modern scheme)."""
         nx = 50 if self.nx is None else self.nx
         c0 = self.options.get("c0_factor") or cavity.sound_speed_factor(
-            self.run_re, nx, h_factor=self.options.get("h_factor", cavity.MODERN_H_FACTOR))
+            self.run_re, nx,
+            h_factor=self.options.get("h_factor", cavity.modern_kernel(self.dim)[1]))
         return max(1.0, 1.0 / self.run_re) / c0**2
 
 

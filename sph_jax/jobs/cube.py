@@ -21,6 +21,7 @@ comparison (the cube's side walls slow its mid-plane flow).
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 
@@ -37,6 +38,8 @@ __all__ = ["CubeJob", "CubeSettings", "run"]
 class CubeSettings(CavitySettings):
     """The cavity's settings (``jobs.cavity.CavitySettings``) for the cube; nx: particles per
     side (None: 20); the modern scheme only (the thesis's virtual walls are 2-D)."""
+
+    dim: ClassVar[int] = 3
 
     def __post_init__(self):
         super().__post_init__()
