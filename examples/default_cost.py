@@ -1,5 +1,7 @@
-"""Cost of the modern cavity's defaults of issue 16 (h = 1.2 dx, linear wall velocity) against
-h = dx and Adami's wall velocity, back to back at nx = 50, float32.
+"""Cost per step of the modern cavity's defaults (Wendland C4 at h = 2 dx, quadratic wall
+velocity, since 2026-12-22) against the earlier ones (the quintic at h = 1.2 dx, linear wall
+velocity; h = dx and Adami's wall velocity before issue 16), back to back at nx = 50, float32.
+(The defaults' time step is longer: compare per unit of simulated time with dt.)
 
 Steps/s of 300-step ``simulate`` calls (best of two after a 300-step spin-up; the neighbour
 list sized 1.3x the lattice's count, as ``studies.scaling``), every configuration in turn,
@@ -14,10 +16,14 @@ import sph_jax
 from sph_jax.cases import cavity
 from sph_jax.studies.scaling import with_room
 
-CONFIGS = {"default (h 1.2 dx, linear walls)": {},
-           "h = dx, linear walls": {"h_factor": 1.0},
-           "h 1.2 dx, Adami walls": {"wall_velocity": "adami"},
-           "h = dx, Adami walls (before issue 16)": {"h_factor": 1.0, "wall_velocity": "adami"}}
+_QUINTIC = {"kernel": "quintic", "h_factor": 1.2}
+CONFIGS = {"default (Wendland C4, h 2 dx, quadratic walls)": {},
+           "quintic h 1.2 dx, linear walls (until 2026-12-22)": {**_QUINTIC,
+                                                                 "wall_velocity": "linear"},
+           "quintic h = dx, linear walls": {**_QUINTIC, "h_factor": 1.0,
+                                            "wall_velocity": "linear"},
+           "quintic h = dx, Adami walls (before issue 16)": {**_QUINTIC, "h_factor": 1.0,
+                                                             "wall_velocity": "adami"}}
 STEPS = 300
 
 

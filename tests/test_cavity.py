@@ -21,6 +21,11 @@ def test_setup_counts_and_kinds():
     assert scene.n_wall + scene.n_moving == 28 * 28 - 400
     s1, _, _ = cavity.setup(re=100.0, nx=20, kernel="quintic", h_factor=1.0)
     assert s1.n_wall + s1.n_moving == 26 * 26 - 400
+    # a kernel given alone takes its own h / dx (the quintic pairs at 2 dx), not the default's
+    _, _, p2 = cavity.setup(re=100.0, nx=20, kernel="quintic")
+    assert abs(float(p2.h) - 1.2 / 20) < 1e-7
+    with pytest.raises(ValueError, match="h_factor"):
+        cavity.setup(re=100.0, nx=20, kernel="cubic")
     kind = np.asarray(state.kind)
     x = np.asarray(state.x)
     assert np.all(x[kind == 2][:, 1] > 1.0) and np.all(kind[: scene.n_fluid] == 0)

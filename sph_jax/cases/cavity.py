@@ -99,6 +99,7 @@ from ._lattice import (
 )
 
 __all__ = ["setup", "setup_thesis", "MODERN_H_FACTOR", "MODERN_DEFAULTS", "modern_kernel",
+           "KERNEL_H_FACTORS",
            "sound_speed_factor",
            "thesis_sound_speed_factor",
            "GHIA_VORTEX_RE100", "SCHEMES", "CUBE_PERTURBATION", "DISORDER_MARGIN"]
@@ -119,13 +120,18 @@ SCHEMES = ("modern", "thesis")
 MODERN_DEFAULTS = {2: {"kernel": "wendland_c4", "h_factor": 2.0, "wall_velocity": "quadratic"},
                    3: {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear"}}
 MODERN_H_FACTOR = MODERN_DEFAULTS[2]["h_factor"]  # the 2-D default (the cavity's)
+# h / dx a kernel gets when setup_modern is given the kernel and no h_factor: the ones measured
+# in docs/validation.md (the quintic pairs at h = 1.5 dx; the Wendlands do not pair).
+KERNEL_H_FACTORS = {"quintic": 1.2, "wendland_c2": 2.0, "wendland_c4": 2.0}
 CUBE_PERTURBATION = 0.1  # the cube's random start off the lattice, in dx (setup_modern)
 # The modern scheme's neighbour list over a lattice start: its particles leave the lattice
 # within the first L/U, and the fullest row of the disordered flow then holds up to 1.21x the
 # lattice's count (48 -> 56-58 at nx = 12-50, Re = 0.01-1000, every fiftieth of a run to
 # t = 4-6; the main job 57). allocate's own 1.1x + 2 (55 slots) overflowed in every such run,
 # which cost a reallocation and a second compile of the chunk; 1.25x + 2 is 62 slots. (The
-# thesis scheme's particles stay within 1.02x of the lattice's count.)
+# thesis scheme's particles stay within 1.02x of the lattice's count. Measured with the
+# quintic at h = 1.2 dx; Wendland C4 at h = 2 dx gets 87 slots, and its Re = 100 and 400 jobs
+# at nx = 25 and 50 ran without a reallocation.)
 DISORDER_MARGIN = 1.25
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
@@ -197,11 +203,22 @@ def setup(re: float = 100.0, nx: int | None = None, *, scheme: str = "modern", *
     return setup_modern(re, 50 if nx is None else nx, **options)
 
 
-def modern_kernel(dim: int = 2) -> tuple[str, float]:
-    """The modern scheme's default (kernel name, h / dx) in ``dim`` dimensions."""
+def modern_kernel(dim: int = 2, kernel: str | None = None,
+                  h_factor: float | None = None) -> tuple[str, float]:
+    """The modern scheme's (kernel name, h / dx) in ``dim`` dimensions: the defaults, or
+    ``kernel`` with its ``KERNEL_H_FACTORS`` entry where ``h_factor`` is None."""
     if dim not in MODERN_DEFAULTS:
         raise ValueError(f"dim must be one of {list(MODERN_DEFAULTS)}, got dim={dim!r}")
-    return MODERN_DEFAULTS[dim]["kernel"], MODERN_DEFAULTS[dim]["h_factor"]
+    default = MODERN_DEFAULTS[dim]
+    kernel = default["kernel"] if kernel is None else kernel
+    if h_factor is not None:
+        return kernel, h_factor
+    if kernel == default["kernel"]:
+        return kernel, default["h_factor"]
+    if kernel not in KERNEL_H_FACTORS:
+        raise ValueError(f"h_factor must be given (> 0) with kernel={kernel!r}: only "
+                         f"{sorted(KERNEL_H_FACTORS)} have a default h / dx")
+    return kernel, KERNEL_H_FACTORS[kernel]
 
 
 def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
@@ -225,7 +242,8 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
         (nx = 12, Re = 100: ``Status.COINCIDENT`` at t = 6.5 L/U, a pair 0.009 dx apart on
         z = L/2). A start off the lattice breaks the pairing.
       kernel, h_factor: kernel name and h / dx; None: ``modern_kernel(dim)`` (Wendland C4
-        at h = 2 dx in 2-D, the quintic spline at h = 1.2 dx in 3-D).
+        at h = 2 dx in 2-D, the quintic spline at h = 1.2 dx in 3-D). A kernel given without
+        ``h_factor`` takes its ``KERNEL_H_FACTORS`` entry (any other kernel needs h_factor).
       c0_factor: c0 / U; ``None`` (default) applies ``sound_speed_factor``
         (10 at Re = 100 up to nx = 100, more at low Re).
       pb_factor: transport-velocity background pressure / (rho0 c0^2).
@@ -239,8 +257,7 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
     """
     re = positive("re", re)
     nx = positive_int("nx", nx, minimum=4)
-    kernel = modern_kernel(dim)[0] if kernel is None else kernel
-    h_factor = modern_kernel(dim)[1] if h_factor is None else h_factor
+    kernel, h_factor = modern_kernel(dim, kernel, h_factor)
     for name, val in (("h_factor", h_factor), ("cfl", cfl), ("length", length),
                       ("lid_velocity", lid_velocity), ("rho0", rho0)):
         positive(name, val)

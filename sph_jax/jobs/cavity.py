@@ -214,7 +214,8 @@ class CavitySettings:
         nx = 50 if self.nx is None else self.nx
         c0 = self.options.get("c0_factor") or cavity.sound_speed_factor(
             self.run_re, nx,
-            h_factor=self.options.get("h_factor", cavity.modern_kernel(self.dim)[1]))
+            h_factor=cavity.modern_kernel(self.dim, self.options.get("kernel"),
+                                          self.options.get("h_factor"))[1])
         return max(1.0, 1.0 / self.run_re) / c0**2
 
 

@@ -35,15 +35,15 @@ ERROR_KEYS = ("converged_u_rms", "converged_v_rms", "converged_u_max", "converge
 
 # One change at a time from the defaults (settings of jobs.cavity.CavitySettings).
 BUDGET = {
-    "default": ("the main job (quintic, h = 1.2 dx, linear wall velocity, c0 = 10 U)", {}),
+    "default": ("the main job (Wendland C4, h = 2 dx, quadratic wall velocity, c0 = 10 U)", {}),
+    "walls: linear velocity": ("the linear wall velocity (the quadratic's fit without the "
+                               "curvature)", {"options": {"wall_velocity": "linear"}}),
     "walls: Adami velocity": ("Adami 2012's mirrored wall velocity 2 v_w - <v_f>",
                               {"options": {"wall_velocity": "adami"}}),
-    "walls: per-pair mirror": ("Morris 1997's per-pair mirror",
-                               {"options": {"wall_velocity": "mirror"}}),
-    "kernel: h = dx": ("quintic spline, h = dx (3 wall layers)", {"options": {"h_factor": 1.0}}),
-    "kernel: Wendland C2, h = 1.5 dx": ("Wendland C2 (support 3 dx)",
-                                        {"options": {"kernel": "wendland_c2",
-                                                     "h_factor": 1.5}}),
+    "kernel: quintic, h = 1.2 dx": ("the quintic spline at h = 1.2 dx (support 3.6 dx)",
+                                    {"options": {"kernel": "quintic", "h_factor": 1.2}}),
+    "kernel: h = 2.4 dx": ("Wendland C4 at h = 2.4 dx (support 4.8 dx)",
+                           {"options": {"h_factor": 2.4}}),
     "Mach: c0 = 20 U": ("half the Mach number (and dt), p_b = rho0 c0^2 four times larger",
                         {"options": {"c0_factor": 20.0}}),
     "Mach: c0 = 20 U, same p_b": ("half the Mach number, the background pressure kept",
@@ -56,10 +56,12 @@ BUDGET = {
                          {"average_time": 1.0}),
 }
 
-# Method configurations of the convergence study: today's default and the one before.
+# Method configurations of the convergence study: today's default and the ones before it.
 CONFIGS = {"default": {},
-           "before (Adami walls, h = dx)": {"options": {"wall_velocity": "adami",
-                                                        "h_factor": 1.0}}}
+           "quintic, h = 1.2 dx, linear walls (default until 2026-12-22)":
+               {"options": {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear"}},
+           "before (Adami walls, quintic, h = dx)":
+               {"options": {"kernel": "quintic", "wall_velocity": "adami", "h_factor": 1.0}}}
 CASES = ((100.0, 25), (100.0, 50), (100.0, 100), (400.0, 50), (400.0, 100), (1000.0, 50),
          (1000.0, 100))
 
