@@ -166,8 +166,8 @@ def test_wall_repulsion_keeps_the_fluid_out_of_the_walls():
     where without it the fluid sinks to 0.17 dx."""
     lowest = {}
     for on in (False, True):
-        scene, state, params = cavity.setup(re=100.0, nx=NX, wall_model="none", h_factor=1.0,
-                                            wall_repulsion=on, body_force=True)
+        scene, state, params = cavity.setup(re=100.0, nx=NX, wall_model="none", kernel="quintic",
+                                            h_factor=1.0, wall_repulsion=on, body_force=True)
         params = eqx.tree_at(
             lambda p: (p.body_force, p.lid_velocity, p.repulsion_strength, p.repulsion_radius),
             params, tuple(jnp.asarray(v, params.h.dtype)

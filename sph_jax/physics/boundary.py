@@ -29,12 +29,22 @@ from .terms import Pairs
 __all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_velocity",
            "extrapolate_wall_tensor", "mirror_wall_velocity_pair", "wall_surface",
            "linear_wall_velocity", "quadratic_wall_velocity", "QUADRATIC_SPREAD",
-           "QUADRATIC_WEIGHT", "face_interior"]
+           "QUADRATIC_WEIGHT", "QUADRATIC_SPREAD_FLOOR", "QUADRATIC_REACH_FLOOR",
+           "face_interior"]
 
 # Below this spread of its fluid neighbours' depths, 1 - S3^2 / (S2 S4) (0: all at one
 # depth), a wall particle's curvature is undetermined and quadratic_wall_velocity blends to
 # the linear profile (fully linear at 0, fully quadratic from QUADRATIC_SPREAD up).
 QUADRATIC_SPREAD = 0.1
+# The spread from which the blend starts (0 below it, linear up to 1 at QUADRATIC_SPREAD):
+# the normal equations' determinant is then at least this fraction of S2 S4, so the fit's
+# derivatives (1 / det^2) stay bounded. Without it a rounding-level spread (1e-16) of two
+# fluid particles at one depth, far out in the kernel's tail (weights of 1e-70), made the
+# determinant 1e-164 and its square 0: a NaN derivative in h (float64, nx = 12, 3 steps).
+QUADRATIC_SPREAD_FLOOR = 1e-3
+# The weight sum, in units of w_full, below which a wall particle counts as out of the fluid's
+# reach (the moments are normalised by the weight sum, whose square must not underflow).
+QUADRATIC_REACH_FLOOR = 1e-6
 # The weight sum sum_f W_wf, in units of W(0, h), from which the quadratic fit counts fully
 # (below it in proportion).
 QUADRATIC_WEIGHT = 0.2
@@ -213,28 +223,36 @@ def quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, *, d_min, w_full, floor=0.
     the side walls' deeper layers under the lid got ghost velocities of 30-70 U, and fluid
     left the box at t = 0.4 L/U).
     Moments ``S_k = sum_f W d^k``, normal equations [S2 S3; S3 S4] [G; C] = [R1; R2],
-    ``R_k = sum_f W d^k (v_f - v_wall)`` (e.g. Lancaster & Salkauskas 1981, MLS).
+    ``R_k = sum_f W d^k (v_f - v_wall)`` (e.g. Lancaster & Salkauskas 1981, MLS), solved with
+    the weights over their sum and the depths in units of ``d_min`` (the same G d and C d^2;
+    the moments of order 1, so their derivatives do not underflow in float32).
 
     Args: w ``(Tw, K)`` weights (0 for non-fluid slots); d_f ``(Tw, K)`` fluid depths;
     v_f ``(Tw, K, dim)``; d_w ``(Tw,)``; v_wall ``(Tw, dim)``; d_min: floor of the mean
-    depth; w_full: the weight sum from which the fit counts fully; floor: the module note's
-    Shepard floor; interior: scalar or ``(Tw,)``.
+    depth, scalar or ``(Tw,)``; w_full: the weight sum from which the fit counts fully;
+    floor: the module note's Shepard floor; interior: scalar or ``(Tw,)``.
     Returns ``(Tw, dim)``.
     """
+    w_sum = jnp.sum(w, axis=1)
+    reached = w_sum > QUADRATIC_REACH_FLOOR * w_full
+    wn = jnp.where(reached[:, None], w / jnp.where(reached, w_sum, 1.0)[:, None], 0.0)
+    unit = jnp.broadcast_to(jnp.asarray(d_min, d_f.dtype), d_w.shape)
+    dn, dwn = d_f / unit[:, None], d_w / unit
     dv = v_f - v_wall[:, None, :]
-    s1, s2, s3, s4 = (jnp.sum(w * d_f**k, axis=1) for k in (1, 2, 3, 4))
-    r1 = jnp.einsum("tk,tkd->td", w * d_f, dv)
-    r2 = jnp.einsum("tk,tkd->td", w * d_f**2, dv)
+    s2, s3, s4 = (jnp.sum(wn * dn**k, axis=1) for k in (2, 3, 4))
+    r1 = jnp.einsum("tk,tkd->td", wn * dn, dv)
+    r2 = jnp.einsum("tk,tkd->td", wn * dn**2, dv)
     det = s2 * s4 - s3**2
     scale = s2 * s4
     spread = jnp.where(scale > 0, det / jnp.where(scale > 0, scale, 1.0), 0.0)
-    w_sum = jnp.sum(w, axis=1)
-    blend = (jnp.clip(spread / QUADRATIC_SPREAD, 0.0, 1.0) * interior
-             * jnp.clip(w_sum / w_full, 0.0, 1.0))
+    ramp = (spread - QUADRATIC_SPREAD_FLOOR) / (QUADRATIC_SPREAD - QUADRATIC_SPREAD_FLOOR)
+    blend = jnp.where(reached, jnp.clip(ramp, 0.0, 1.0) * interior
+                      * jnp.clip(w_sum / w_full, 0.0, 1.0), 0.0)
     safe = jnp.where(blend > 0, det, 1.0)[:, None]
     g_q = (s4[:, None] * r1 - s3[:, None] * r2) / safe
     c_q = (s2[:, None] * r2 - s3[:, None] * r1) / safe
-    quad = v_wall - g_q * d_w[:, None] + c_q * (d_w**2)[:, None]
+    quad = v_wall - g_q * dwn[:, None] + c_q * (dwn**2)[:, None]
+    s1 = jnp.sum(w * d_f, axis=1)
     lin = linear_wall_velocity(w_sum, jnp.einsum("tk,tkd->td", w, v_f), s1, d_w,
                                v_wall, d_min=d_min, floor=floor)
     b = blend[:, None]
