@@ -162,19 +162,25 @@ def test_cli_sweep_writes_members_table_and_figure(tmp_path):
     assert "ghia_u_rms" in s["members"][1]["errors"]
 
 
-def test_low_reynolds_sound_speed_rule_keeps_fluid_inside():
-    # with c0 = 10 U a particle crosses the lid surface by step 97 (+0.08 dx by step 300,
-    # +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin); measured
-    # at h = dx, where the rule's constants come from (the default is 1.2 dx since issue 16)
+@pytest.mark.parametrize("options", [{}, {"kernel": "quintic", "h_factor": 1.0}],
+                         ids=["default", "quintic_h_dx"])
+def test_low_reynolds_sound_speed_rule_keeps_fluid_inside(options):
+    # with c0 = 10 U a particle crosses the lid surface by step 97 at h = dx (+0.08 dx by step
+    # 300, +0.15 dx by 3000; it stays short of the first wall row, Scene.escape_margin), and
+    # leaves the box with the default's Wendland C4 at h = 2 dx; the rule's length is dx (with
+    # h in its place, 14 U at h = 2 dx, fluid left the box at t = 0.47 L/U)
     from sph_jax.studies.stability import wall_excursion
 
     assert cavity.sound_speed_factor(10.0, 40) == pytest.approx(20.0)
+    assert cavity.sound_speed_factor(10.0, 40, h_factor=2.0) == pytest.approx(20.0)
     assert cavity.sound_speed_factor(100.0, 50) == 10.0
     for c0, inside in ((None, True), (10.0, False)):
-        scene, state, params = cavity.setup(re=10.0, nx=40, h_factor=1.0,
+        scene, state, params = cavity.setup(re=10.0, nx=40, **options,
                                             **({} if c0 is None else {"c0_factor": c0}))
         res = sph_jax.run(scene, state, params, n_steps=300, chunk_steps=300, save_every=5,
                           progress=False)
-        assert not res.failed, res.message
         depth = wall_excursion(scene, res.frames) * 40  # past the wall surface, in dx
-        assert (depth < -0.1) if inside else (depth > 0.02), (c0, depth)
+        if inside:
+            assert not res.failed and depth < -0.05, (res.message, depth)
+        else:
+            assert res.failed or depth > 0.02, (c0, depth)

@@ -68,7 +68,8 @@ def test_a_run_compiles_one_chunk_program_and_gives_the_steps_of_simulate():
 
 
 def test_buffers_that_still_overflow_fail_with_the_bits_set():
-    scene, state, params = cavity.setup(re=100.0, nx=8)
+    # the quintic: Wendland C4's support (4 dx) reaches most of an nx = 8 box from the start
+    scene, state, params = cavity.setup(re=100.0, nx=8, kernel="quintic")
     # buffers exactly as full as the start needs: the first distortion of the lattice overflows
     tight = sph_jax.engine.neighbours.allocate(scene, np.asarray(state.x), capacity_multiplier=1.0,
                                                extra=0, neighbour_multiplier=1.0,

@@ -228,7 +228,9 @@ def test_grow_buffers_sizes_the_list_where_it_overflowed():
     (allocate's margin: 1.1x + 2), not by a blind factor; at least 1.1x + 1 its old size."""
     from sph_jax.engine.capacity import MIN_GROWTH, grow_buffers
 
-    scene, state, _ = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    # the quintic at h = 1.2 dx: 10 % compression overflows its 62 slots (Wendland C4 at
+    # h = 2 dx has 87 and needs 74 there)
+    scene, state, _ = sph_jax.cases.cavity.setup(re=100.0, nx=10, kernel="quintic")
     x = np.asarray(state.x, np.float64)
     nf, old = scene.n_fluid, scene.neighbour_capacity
     centre = 0.5 * (np.asarray(scene.fluid_lo) + np.asarray(scene.fluid_hi))

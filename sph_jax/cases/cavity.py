@@ -139,22 +139,25 @@ GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
 def sound_speed_factor(re: float, nx: int, *, h_factor: float = 1.0, c0_min: float = 10.0,
                        delta: float = 0.01) -> float:
-    """c0 / U for the cavity: max(c0_min, sqrt(nu U / (h delta)) / U, 2 nu / (h U)).
+    """c0 / U for the cavity: max(c0_min, sqrt(nu U / (dx delta)) / U, 2 nu / (h U)).
 
     * c0_min = 10: Mach 0.1, density variation ~1 % (Monaghan 1994).
-    * sqrt(nu U / (h delta)): Morris, Fox & Zhu 1997's viscous condition
-      c0^2 >~ nu U / (L delta), with the kernel scale h in place of L: the shear
-      at the lid corners varies over h. With c0 = 10 U fluid crossed the wall
-      surface at Re = 10 (nx = 40: +0.15 dx by step 3000) and Re = 1 (nx = 12,
-      40); with this rule it did not (nx = 30, 40, 50; at Re = 10 it stays
-      0.23 dx inside).
+    * sqrt(nu U / (dx delta)): Morris, Fox & Zhu 1997's viscous condition
+      c0^2 >~ nu U / (L delta), with the particle spacing dx in place of L: the shear
+      at the lid corners varies over the first rows of particles. With c0 = 10 U fluid
+      crossed the wall surface at Re = 10 (nx = 40: +0.15 dx by step 3000) and Re = 1
+      (nx = 12, 40); with this rule it did not (nx = 30, 40, 50; at Re = 10 it stays
+      0.23 dx inside). Those were measured at h = dx; the rule had h there until
+      2026-12-22, and with Wendland C4 at h = 2 dx its 14 U let fluid leave the box at
+      Re = 10 (nx = 40, t = 0.47 L/U) and cross the lid by 0.02 dx at Re = 1 (44.7 U,
+      t = 0.7); with dx (20 U and 63 U) it stays 0.05 and 0.15 dx inside.
     * 2 nu / h: at low Re the time step is viscous-limited (0.125 h^2 / nu);
       raising c0 until the acoustic limit 0.25 h / c0 meets it costs nothing.
 
-    Nondimensional: nu / (U L) = 1 / Re, h / L = h_factor / nx.
+    Nondimensional: nu / (U L) = 1 / Re, dx / L = 1 / nx, h / L = h_factor / nx.
     """
-    nu, h = 1.0 / re, h_factor / nx
-    return float(max(c0_min, (nu / (h * delta)) ** 0.5, 2.0 * nu / h))
+    nu, h, dx = 1.0 / re, h_factor / nx, 1.0 / nx
+    return float(max(c0_min, (nu / (dx * delta)) ** 0.5, 2.0 * nu / h))
 
 
 def thesis_sound_speed_factor(re: float, nx: int, *, mach_limit: float = 0.1,

@@ -20,7 +20,7 @@ modern scheme's per-regime options are its rules), in float64, so that ``sph-jax
 --re X --scheme S --x64`` gives the report's numbers. ``--quick`` only shortens the runs.
 Notes on the rules that matter for the thesis's cases:
 
-* Sound speed: ``cavity.sound_speed_factor`` (modern: c0 = max(10 U, sqrt(nu U / (h delta)),
+* Sound speed: ``cavity.sound_speed_factor`` (modern: c0 = max(10 U, sqrt(nu U / (dx delta)),
   2 nu / h)) and ``cavity.thesis_sound_speed_factor`` (thesis). At low Re, 2 nu / h is the
   physics, not only free: in a viscous-dominated compressible fluid a density disturbance
   relaxes in nu / c0^2, which must be short against L^2 / nu, i.e. c0 >> nu / L (with
