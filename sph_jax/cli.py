@@ -36,7 +36,9 @@ def _cavity_parser(sub, name="cavity"):
                        help="method preset: modern (default) or the seed thesis's (Liu & Liu "
                        "2003)")
     c.add_argument("--kernel", default=None, help="kernel name (default: the scheme's)")
-    c.add_argument("--h-factor", type=float, default=None, help="h / dx")
+    c.add_argument("--h-factor", type=float, default=None,
+                   help="h / dx (default: the scheme's, or cases.cavity.KERNEL_H_FACTORS "
+                        "for a --kernel)")
     c.add_argument("--c0-factor", type=float, default=None, help="c0 / U")
     c.add_argument("--t-end", type=float, default=None,
                    help="longest run, in units of T = min(L/U, L^2/nu) (default: the job's "
