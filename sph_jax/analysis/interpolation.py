@@ -40,16 +40,9 @@ import jax.numpy as jnp
 
 from ..engine.core import Params, Scene, State
 from ..engine.neighbours import candidates_at, displacement, gather
-from ..engine.rates import SHEPARD_FLOOR, wall_box, wall_velocity
+from ..engine.rates import SHEPARD_FLOOR, profile_wall_velocity, wall_velocity
 from ..engine.validation import check_params, check_shapes
-from ..physics.boundary import (
-    QUADRATIC_WEIGHT,
-    face_interior,
-    linear_wall_velocity,
-    no_slip_velocity,
-    quadratic_wall_velocity,
-    wall_surface,
-)
+from ..physics.boundary import no_slip_velocity
 from ..physics.kernels import get_kernel
 from ..physics.terms import wall_pair_geometry
 
@@ -107,23 +100,14 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     j, ok = _reach(scene, state, params, xw, nf, search)
     d_wf = displacement(scene, gather(state.x[:nf], j), xw[:, None])  # fluid - wall (Nw, K, dim)
     w = wall_pair_geometry(kern, scene.dim, params.h, j, d_wf, nf).w  # masked to j < nf
-    wv = jnp.einsum("wk,wkd->wd", w, gather(state.v[:nf], j))
+    v_f = gather(state.v[:nf], j)
+    wv = jnp.einsum("wk,wkd->wd", w, v_f)
     vw = wall_velocity(scene, state.kind[nf:], params)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form in ("linear", "quadratic"):
-        normal, d_w = wall_surface(xw, *wall_box(scene, xw.dtype))
-        d_f = jnp.einsum("wkd,wd->wk", d_wf, normal) - d_w[:, None]
-        d_min = 0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim)
-        if form == "quadratic":
-            reach = kern.support * params.h
-            w_full = QUADRATIC_WEIGHT * kern.w(jnp.zeros((), xw.dtype), params.h, scene.dim)
-            v_w = quadratic_wall_velocity(w, d_f, gather(state.v[:nf], j), d_w, vw,
-                                          d_min=d_min, floor=floor, w_full=w_full,
-                                          interior=face_interior(xw, *wall_box(scene, xw.dtype),
-                                                                 reach))
-        else:
-            v_w = linear_wall_velocity(w.sum(1), wv, jnp.sum(w * d_f, axis=1), d_w,
-                                       vw, d_min=d_min, floor=floor)
+        v_w = profile_wall_velocity(scene, xw, d_wf, w, v_f, vw, floor=floor,
+                                    d_min=0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim),
+                                    h=params.h, form=form)
     else:
         v_w = no_slip_velocity(w.sum(1), wv, vw, floor=floor)
     return jnp.concatenate([state.v[:nf], jnp.where(ok, v_w, jnp.nan)])

@@ -117,12 +117,12 @@ SCHEMES = ("modern", "thesis")
 # 0.0161, 0.0157, 0.0077, 1.16 % weak, Re_eff 370; with quadratic walls see
 # docs/validation.md ("Numerical dissipation"). 3-D keeps the quintic at h = 1.2 dx and the
 # linear wall velocity (not measured with the new ones).
-MODERN_DEFAULTS = {2: {"kernel": "wendland_c4", "h_factor": 2.0, "wall_velocity": "quadratic"},
-                   3: {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear"}}
-MODERN_H_FACTOR = MODERN_DEFAULTS[2]["h_factor"]  # the 2-D default (the cavity's)
-# h / dx a kernel gets when setup_modern is given the kernel and no h_factor: the ones measured
-# in docs/validation.md (the quintic pairs at h = 1.5 dx; the Wendlands do not pair).
+MODERN_DEFAULTS = {2: {"kernel": "wendland_c4", "wall_velocity": "quadratic"},
+                   3: {"kernel": "quintic", "wall_velocity": "linear"}}
+# h / dx of each kernel the modern scheme has a default for (the defaults' own included): the
+# ones measured in docs/validation.md (the quintic pairs at h = 1.5 dx; the Wendlands do not).
 KERNEL_H_FACTORS = {"quintic": 1.2, "wendland_c2": 2.0, "wendland_c4": 2.0}
+MODERN_H_FACTOR = KERNEL_H_FACTORS[MODERN_DEFAULTS[2]["kernel"]]  # the 2-D default's
 CUBE_PERTURBATION = 0.1  # the cube's random start off the lattice, in dx (setup_modern)
 # The modern scheme's neighbour list over a lattice start: its particles leave the lattice
 # within the first L/U, and the fullest row of the disordered flow then holds up to 1.21x the
@@ -212,12 +212,9 @@ def modern_kernel(dim: int = 2, kernel: str | None = None,
     ``kernel`` with its ``KERNEL_H_FACTORS`` entry where ``h_factor`` is None."""
     if dim not in MODERN_DEFAULTS:
         raise ValueError(f"dim must be one of {list(MODERN_DEFAULTS)}, got dim={dim!r}")
-    default = MODERN_DEFAULTS[dim]
-    kernel = default["kernel"] if kernel is None else kernel
+    kernel = MODERN_DEFAULTS[dim]["kernel"] if kernel is None else kernel
     if h_factor is not None:
         return kernel, h_factor
-    if kernel == default["kernel"]:
-        return kernel, default["h_factor"]
     if kernel not in KERNEL_H_FACTORS:
         raise ValueError(f"h_factor must be given (> 0) with kernel={kernel!r}: only "
                          f"{sorted(KERNEL_H_FACTORS)} have a default h / dx")

@@ -59,7 +59,7 @@ from . import neighbours as nbl
 from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "wall_box", "coincidence", "SHEPARD_FLOOR"]
+           "wall_velocity", "wall_box", "coincidence", "profile_wall_velocity", "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -78,18 +78,26 @@ def wall_box(scene: Scene, dtype):
     return lo, hi, tuple(not p for p in scene.periodic)
 
 
-def _linear_wall_velocity(scene, x_w, pw, fluid_mask, v_f, v_wall, floor, d_min, h):
-    """``Scene.wall_velocity`` "linear" or "quadratic" (``boundary.linear_wall_velocity``,
-    ``boundary.quadratic_wall_velocity``) of the wall rows."""
-    normal, d_w = wall_surface(x_w, *wall_box(scene, x_w.dtype))
-    d_f = -jnp.einsum("tkd,td->tk", pw.xij, normal) - d_w[:, None]  # fluid's depth in front
-    w = jnp.where(fluid_mask, pw.w, 0.0)
-    if scene.wall_velocity == "quadratic":
-        reach = get_kernel(scene.kernel).support * h
-        interior = face_interior(x_w, *wall_box(scene, x_w.dtype), reach)
-        w_full = QUADRATIC_WEIGHT * get_kernel(scene.kernel).w(jnp.zeros_like(h), h, scene.dim)
+def profile_wall_velocity(scene, x_w, d_wf, w, v_f, v_wall, *, floor, d_min, h,
+                          form="linear"):
+    """Wall particles' no-slip velocity from the fluid's profile through the wall velocity:
+    ``form`` "linear" (``boundary.linear_wall_velocity``) or "quadratic"
+    (``boundary.quadratic_wall_velocity``, blended to linear near a face's edges).
+
+    x_w ``(Tw, dim)``; d_wf ``(Tw, K, dim)`` fluid minus wall displacements; w ``(Tw, K)``
+    weights, 0 for non-fluid slots; v_f ``(Tw, K, dim)``; v_wall ``(Tw, dim)``. The solver
+    (``Scene.wall_velocity``) and the analysis (``interpolation.mirrored_wall_velocity``)
+    both call it. Returns ``(Tw, dim)``.
+    """
+    box = wall_box(scene, x_w.dtype)
+    normal, d_w = wall_surface(x_w, *box)
+    d_f = jnp.einsum("tkd,td->tk", d_wf, normal) - d_w[:, None]  # fluid's depth in front
+    if form == "quadratic":
+        kern = get_kernel(scene.kernel)
+        w_full = QUADRATIC_WEIGHT * kern.w(jnp.zeros_like(h), h, scene.dim)
         return quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, d_min=d_min, floor=floor,
-                                       w_full=w_full, interior=interior)
+                                       w_full=w_full,
+                                       interior=face_interior(x_w, *box, kern.support * h))
     return linear_wall_velocity(w.sum(1), jnp.einsum("tk,tkd->td", w, v_f),
                                 jnp.sum(w * d_f, axis=1), d_w, v_wall, d_min=d_min, floor=floor)
 
@@ -270,9 +278,10 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
             p_w = jnp.maximum(p_w, p_ref)
         rho_w = eos.density_from_pressure(scene, p_w, params)
         if scene.wall_velocity in ("linear", "quadratic"):
-            v_w = _linear_wall_velocity(scene, x[nf:], pw, fluid_mask, g[..., 2:], v_wall,
-                                        floor, 0.25 * (m[nf:] / params.rho0) ** (1 / dim),
-                                        params.h)
+            v_w = profile_wall_velocity(scene, x[nf:], -pw.xij, jnp.where(fluid_mask, pw.w, 0.0),
+                                        g[..., 2:], v_wall, floor=floor,
+                                        d_min=0.25 * (m[nf:] / params.rho0) ** (1 / dim),
+                                        h=params.h, form=scene.wall_velocity)
         else:
             v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
     elif pw is not None:  # virtual particles: own summed density, prescribed velocity

@@ -40,6 +40,8 @@ BUDGET = {
                                "curvature)", {"options": {"wall_velocity": "linear"}}),
     "walls: Adami velocity": ("Adami 2012's mirrored wall velocity 2 v_w - <v_f>",
                               {"options": {"wall_velocity": "adami"}}),
+    "walls: per-pair mirror": ("Morris 1997's per-pair mirror",
+                               {"options": {"wall_velocity": "mirror"}}),
     "kernel: quintic, h = 1.2 dx": ("the quintic spline at h = 1.2 dx (support 3.6 dx)",
                                     {"options": {"kernel": "quintic", "h_factor": 1.2}}),
     "kernel: h = 2.4 dx": ("Wendland C4 at h = 2.4 dx (support 4.8 dx)",
