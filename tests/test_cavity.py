@@ -3,6 +3,7 @@
 import json
 import os
 
+import jax
 import numpy as np
 import pytest
 
@@ -184,3 +185,39 @@ def test_low_reynolds_sound_speed_rule_keeps_fluid_inside(options):
             assert not res.failed and depth < -0.05, (res.message, depth)
         else:
             assert res.failed or depth > 0.02, (c0, depth)
+
+
+def test_verlet_skin_in_units_of_h_keeps_rebuilds_per_step_and_the_list_exact():
+    """The time step is 0.25 h / (c0 + U), so a skin of ``SKIN_PER_H`` h rebuilds the list
+    every as many steps whatever the kernel's h / dx (the default's 2 dx, the quintic's
+    1.2 dx; at the old 0.3 dx the Wendland kernel rebuilt 2x as often: 60 against 30 builds
+    here). The Verlet list still holds every pair within the kernel's support at the end
+    (brute force), and the run is the one with the old skin (float64): a skin only decides
+    when the list is rebuilt, never which pairs interact."""
+    from sph_jax.engine import neighbours as nbl
+    from sph_jax.engine.rollouts import initialise
+    from sph_jax.engine.step import make_step
+
+    builds, finals = {}, {}
+    for kernel, skin in ((None, None), ("quintic", None), (None, 0.3)):
+        scene, state, params = cavity.setup(re=100.0, nx=12, kernel=kernel, skin_factor=skin)
+        if skin is None:
+            assert scene.skin == pytest.approx(cavity.SKIN_PER_H * float(params.h))
+        step = make_step(scene)
+        carry = initialise(scene, state, params)
+        start = int(carry[1].n_builds)
+        run = jax.jit(lambda c, step=step, params=params: jax.lax.scan(
+            lambda c, _: (step(c, params), None), c, None, length=400)[0])
+        final, nl = run(carry)
+        assert int(final.status) == 0
+        builds[kernel, skin], finals[kernel, skin] = int(nl.n_builds) - start, final
+        x, idx, n = np.asarray(final.x), np.asarray(nl.idx), scene.n
+        listed = {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
+        exact = scene.replace(skin=0.0, h_max=float(params.h))  # cut-off: support x h
+        assert nbl.brute_force_pairs(exact, x) <= listed
+    ratio = builds[None, None] / builds["quintic", None]
+    assert builds[None, None] >= 10 and 0.75 < ratio < 1.33, builds
+    assert builds[None, 0.3] > 1.5 * builds[None, None], builds
+    dx = 1.0 / 12
+    np.testing.assert_allclose(np.asarray(finals[None, None].x), np.asarray(finals[None, 0.3].x),
+                               rtol=0, atol=1e-8 * dx)

@@ -133,6 +133,14 @@ CUBE_PERTURBATION = 0.1  # the cube's random start off the lattice, in dx (setup
 # quintic at h = 1.2 dx; Wendland C4 at h = 2 dx gets 87 slots, and its Re = 100 and 400 jobs
 # at nx = 25 and 50 ran without a reallocation.)
 DISORDER_MARGIN = 1.25
+# The modern scheme's Verlet skin, in units of h. The time step is 0.25 h / (c0 + U)
+# (stable_dt), so a particle's travel per step scales with h, and a skin in units of h keeps
+# the steps between list rebuilds the same for every kernel and h / dx. 0.25 h is the 0.3 dx
+# the quintic at h = 1.2 dx always had (3-D unchanged); Wendland C4 at h = 2 dx had kept
+# 0.3 dx = 0.15 h and rebuilt its list on one step in four (250 per 1000 steps at nx = 50,
+# profile_step.py): a build costs about two force evaluations, so the list was a third of a
+# step. At 0.25 h = 0.5 dx: docs/performance.md ("The Verlet skin in units of h").
+SKIN_PER_H = 0.25
 
 GHIA_VORTEX_RE100 = (0.6172, 0.7344)
 
@@ -225,8 +233,9 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
           h_factor: float | None = None, c0_factor: float | None = None, pb_factor: float = 1.0,
           cfl: float = 0.9, length: float = 1.0, lid_velocity: float = 1.0,
           rho0: float = 1.0, density: str = "summation", transport_velocity: bool = True,
-          pressure_form: str = "adami", gamma: float = 1.0, skin_factor: float = 0.3,
-          dim: int = 2, perturbation: float | None = None, seed: int = 0, **scene_options):
+          pressure_form: str = "adami", gamma: float = 1.0,
+          skin_factor: float | None = None, dim: int = 2, perturbation: float | None = None,
+          seed: int = 0, **scene_options):
     """Scene, initial state and parameters of the cavity, modern method.
 
     Args:
@@ -250,7 +259,8 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
       cfl: fraction of the stable time step (``stable_dt``).
       length, lid_velocity, rho0: physical scales (1, 1, 1 is nondimensional;
         e.g. 1e-3 m, 0.1 m/s, 1000 kg/m^3 for water at Re = 100).
-      skin_factor: Verlet skin / dx.
+      skin_factor: Verlet skin / dx; None: ``SKIN_PER_H`` x h / dx (0.5 dx for the 2-D
+        default, 0.3 dx for the quintic at h = 1.2 dx).
       scene_options: any other ``Scene`` field (e.g. ``viscosity="strain_rate"``).
     Returns:
       ``(scene, state, params)``.
@@ -261,6 +271,11 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
     for name, val in (("h_factor", h_factor), ("cfl", cfl), ("length", length),
                       ("lid_velocity", lid_velocity), ("rho0", rho0)):
         positive(name, val)
+    if skin_factor is None:
+        skin_factor = SKIN_PER_H * h_factor
+    if skin_factor < 0:
+        raise ValueError(f"skin_factor must be >= 0 (Verlet skin / dx), got "
+                         f"skin_factor={skin_factor!r}")
     if c0_factor is None:
         c0_factor = sound_speed_factor(re, nx, h_factor=h_factor)
     positive("c0_factor", c0_factor)
