@@ -76,6 +76,36 @@ def test_quadratic_wall_velocity_continues_a_curved_boundary_layer_through_the_w
     assert errs["linear"] > 0.5 * (1.5 / 24) ** 2, errs
 
 
+def test_quadratic_wall_velocity_has_finite_derivatives_with_fluid_on_the_wall_surface():
+    """float32: a wall particle whose only fluid neighbour sits 1.8e-4 d_min in front of the
+    wall surface (seen at step 264 of the default cavity at nx = 30) has moments S2 S4 of
+    4e-23, whose square underflows: its derivatives in the depths, weights and d_min were
+    NaN. The depths then count as all at the surface (``QUADRATIC_SCALE_FLOOR``: the linear
+    profile), and a wall whose fluid spreads over several depths keeps the quadratic fit."""
+    from sph_jax.physics.boundary import linear_wall_velocity, quadratic_wall_velocity
+
+    f32 = jnp.float32
+    v_wall = jnp.zeros((2, 2), f32)
+    d_w, d_min = jnp.asarray([0.5, 0.5], f32), f32(0.25)
+    v_f = jnp.asarray([[[0.3, 0.0], [0.5, 0.0], [0.7, 0.0]]] * 2, f32)
+
+    def wall(d_f, w, d_min):
+        return quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, d_min=d_min, w_full=f32(6.4),
+                                       floor=f32(3e-5))
+
+    d_f = jnp.asarray([[4.6e-5, 1.0, 2.0], [0.5, 1.0, 1.5]], f32)  # row 0: one fluid neighbour
+    w = jnp.asarray([[4.4e-3, 0.0, 0.0], [3.0, 2.0, 1.0]], f32)
+    grads = jax.grad(lambda *a: jnp.sum(wall(*a) ** 2), argnums=(0, 1, 2))(d_f, w, d_min)
+    assert all(np.all(np.isfinite(np.asarray(g))) for g in grads), grads
+    v = np.asarray(wall(d_f, w, d_min))
+    lin = np.asarray(linear_wall_velocity(w.sum(1), jnp.sum(w[..., None] * v_f, axis=1),
+                                          jnp.sum(w * d_f, axis=1), d_w, v_wall, d_min=d_min,
+                                          floor=f32(3e-5)))
+    np.testing.assert_allclose(v[0], lin[0], rtol=1e-6)  # all at the surface: linear
+    # v_f = 0.4 d_f - 0.1 d_f^2 + ... through the three depths: the fit extrapolates it
+    assert abs(v[1, 0] - lin[1, 0]) > 1e-3, (v, lin)
+
+
 def test_post_processing_error_of_a_converged_field_is_small():
     """The converged field (finite differences, n = 64) on the nx = 30 particles, analysed
     as a run is: the centreline, centre and psi_min errors of the sampling alone."""

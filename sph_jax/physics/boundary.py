@@ -30,6 +30,7 @@ __all__ = ["extrapolate_wall_pressure", "extrapolate_wall_velocity", "no_slip_ve
            "extrapolate_wall_tensor", "mirror_wall_velocity_pair", "wall_surface",
            "linear_wall_velocity", "quadratic_wall_velocity", "QUADRATIC_SPREAD",
            "QUADRATIC_WEIGHT", "QUADRATIC_SPREAD_FLOOR", "QUADRATIC_REACH_FLOOR",
+           "QUADRATIC_SCALE_FLOOR",
            "face_interior"]
 
 # Below this spread of its fluid neighbours' depths, 1 - S3^2 / (S2 S4) (0: all at one
@@ -45,6 +46,13 @@ QUADRATIC_SPREAD_FLOOR = 1e-3
 # The weight sum, in units of w_full, below which a wall particle counts as out of the fluid's
 # reach (the moments are normalised by the weight sum, whose square must not underflow).
 QUADRATIC_REACH_FLOOR = 1e-6
+# S2 S4 (weights over their sum, depths in units of d_min) below which the depths count as
+# all at the wall surface (fluid within about 1e-2 d_min of it): the spread is then taken as
+# 0 (linear profile). Its derivative has (S2 S4)^2 in the denominator, which underflows in
+# float32 below ~1e-19: a single fluid neighbour at 1.8e-4 d_min in front of a wall particle
+# gave S2 S4 = 4e-23 and a NaN gradient (the default cavity, nx = 30, step 264 of a
+# 2000-step reverse-mode gradient).
+QUADRATIC_SCALE_FLOOR = 1e-12
 # The weight sum sum_f W_wf, in units of W(0, h), from which the quadratic fit counts fully
 # (below it in proportion).
 QUADRATIC_WEIGHT = 0.2
@@ -244,7 +252,8 @@ def quadratic_wall_velocity(w, d_f, v_f, d_w, v_wall, *, d_min, w_full, floor=0.
     r2 = jnp.einsum("tk,tkd->td", wn * dn**2, dv)
     det = s2 * s4 - s3**2
     scale = s2 * s4
-    spread = jnp.where(scale > 0, det / jnp.where(scale > 0, scale, 1.0), 0.0)
+    fits = scale > QUADRATIC_SCALE_FLOOR  # depths not all at the surface
+    spread = jnp.where(fits, det / jnp.where(fits, scale, 1.0), 0.0)
     ramp = (spread - QUADRATIC_SPREAD_FLOOR) / (QUADRATIC_SPREAD - QUADRATIC_SPREAD_FLOOR)
     blend = jnp.where(reached, jnp.clip(ramp, 0.0, 1.0) * interior
                       * jnp.clip(w_sum / w_full, 0.0, 1.0), 0.0)
