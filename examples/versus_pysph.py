@@ -68,13 +68,11 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix="versus_pysph_")
     pysph_cavity(a.pysph, os.path.join(work, "warmup"), nx=a.nx, tf=0.01, config="openmp+cache")
     ready = {name: _prepare(opts, a.nx, a.steps) for name, opts in CONFIGS.items()}
+    ref = "PySPH --openmp --cache-nnps (2 threads)"
     rounds = []
     for r in range(a.rounds):
-        row = {"PySPH --openmp --cache-nnps (2 threads)": pysph_cavity(
-            a.pysph, os.path.join(work, f"round{r}"), nx=a.nx, tf=1.0, config="openmp+cache")}
-        row["PySPH --openmp --cache-nnps (2 threads)"]["sim_time_per_s"] = (
-            row["PySPH --openmp --cache-nnps (2 threads)"]["tf"]
-            / row["PySPH --openmp --cache-nnps (2 threads)"]["run_s"])
+        row = {ref: pysph_cavity(a.pysph, os.path.join(work, f"round{r}"), nx=a.nx, tf=1.0,
+                                 config="openmp+cache")}
         for name, (scene, state, params) in ready.items():
             row[name] = _time(scene, state, params, a.steps)
         for name, m in row.items():
@@ -85,7 +83,6 @@ def main(argv=None):
         rounds.append(row)
     best = {name: max(rd[name]["particle_steps_per_s"] for rd in rounds) for name in rounds[0]}
     best_t = {name: max(rd[name]["sim_time_per_s"] for rd in rounds) for name in rounds[0]}
-    ref = "PySPH --openmp --cache-nnps (2 threads)"
     print(f"best of {a.rounds} rounds, against {ref}:")
     for name in best:
         print(f"  {name:58s} {best[name] / 1e6:5.2f} M particle-steps/s "

@@ -101,7 +101,6 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     d_wf = displacement(scene, gather(state.x[:nf], j), xw[:, None])  # fluid - wall (Nw, K, dim)
     w = wall_pair_geometry(kern, scene.dim, params.h, j, d_wf, nf).w  # masked to j < nf
     v_f = gather(state.v[:nf], j)
-    wv = jnp.einsum("wk,wkd->wd", w, v_f)
     vw = wall_velocity(scene, state.kind[nf:], params)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form in ("linear", "quadratic"):
@@ -109,7 +108,7 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
                                     d_min=0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim),
                                     h=params.h, form=form)
     else:
-        v_w = no_slip_velocity(w.sum(1), wv, vw, floor=floor)
+        v_w = no_slip_velocity(w.sum(1), jnp.einsum("wk,wkd->wd", w, v_f), vw, floor=floor)
     return jnp.concatenate([state.v[:nf], jnp.where(ok, v_w, jnp.nan)])
 
 

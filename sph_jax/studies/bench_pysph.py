@@ -63,6 +63,7 @@ def pysph_cavity(pysph: str, out_dir: str, *, nx: int = 50, tf: float = 1.0, con
     return {"code": "pysph", "config": config, "threads": threads if "--openmp" in flags else 1,
             "nx": nx, "n_particles": nf + nw, "n_fluid": nf, "dt": float(dt[1]), "tf": tf,
             "n_steps": n_steps, "run_s": run_s, "wall_s": wall, "steps_per_s": n_steps / run_s,
+            "sim_time_per_s": tf / run_s,  # L/U of simulated time per second
             "particle_steps_per_s": n_steps * (nf + nw) / run_s,
             "fluid_particle_steps_per_s": n_steps * nf / run_s, "command": " ".join(cmd)}
 
