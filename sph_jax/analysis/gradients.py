@@ -119,11 +119,11 @@ def taylor_test(f, params: Params, tangent: Params, *,
     derivative of an earlier step.
     """
     fj = jax.jit(f)
-    value, jvp = jax.jvp(fj, (params,), (tangent,))
-    grad = jax.grad(fj)(params)
-    vjp = _dot(grad, tangent)
+    value = fj(params)  # first, so that a run that froze is refused before any derivative
     _finite("f(params)", value)
+    _, jvp = jax.jvp(fj, (params,), (tangent,))
     _finite("the JVP", jvp)
+    vjp = _dot(jax.grad(fj)(params), tangent)
     _finite("the gradient", vjp)
     fd = []
     for e in eps:
