@@ -83,8 +83,9 @@ def test_grad_and_vmap_of_step_and_relax():
     def relaxed(p):
         return jnp.sum(sph_jax.relax(scene, state, p, 5).x ** 2)
 
+    one_step, relaxed = jax.jit(one_step), jax.jit(relaxed)  # eager dispatch took most of the time
     for f in (one_step, relaxed):
-        g = jax.grad(f)(params)
+        g = jax.jit(jax.grad(f))(params)
         assert all(np.all(np.isfinite(x)) for x in jax.tree_util.tree_leaves(g))
     hs = jnp.asarray([0.9, 1.0, 1.04]) * params.h  # inside the 5 % headroom of h_max
     axes = eqx.tree_at(lambda p: p.h, jax.tree_util.tree_map(lambda _: None, params), 0,

@@ -74,7 +74,7 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
     _, state, params, ref = problem  # the fixture's start and parameters (alpha, beta on)
     scene = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)[0]  # its own cut-off
     small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
-    step, carry = make_step(small), initialise(small, state, params)
+    step, carry = jax.jit(make_step(small)), initialise(small, state, params)
     carries = []
     for _ in range(30):
         carries.append(carry)
