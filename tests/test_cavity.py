@@ -106,20 +106,23 @@ def test_cavity_re100_against_the_converged_solution(nx, tmp_path):
 
 def test_cavity_re100_nx20_reaches_steady_state_near_the_converged_solution(tmp_path):
     """The main job's accuracy in the default suite: Re = 100 at nx = 20 (float32, the job's
-    own rules) to its steady stop. Against the converged solution it gives u RMS 0.0177,
-    v RMS 0.0070, a vortex centre 0.0013 L off and psi_min 4.0 % weak (Ghia: u 0.0160,
-    v 0.0054); the bounds are 1.25x that (the centre: + 0.003, a run's scatter). A broken
-    term (viscosity, pressure, the walls' no-slip) moves these by far more (nx = 50 divides
-    the profile errors by 3-4)."""
+    own rules) to its steady stop. Against the converged solution, with the default of issue
+    16 (2026-12-22, three runs that differ only in round-off: this suite's, a plain process's
+    and one compiled with LLVM -O1): u RMS 0.0049 / 0.0049 / 0.0049, v RMS 0.0027 / 0.0031 /
+    0.0042, vortex centre 0.0045 / 0.0039 / 0.0034 L off, psi_min 0.2-0.9 % weak (Ghia: u
+    0.0049-0.0053, v 0.0031-0.0037). The bounds are about 1.3x the largest of those: the
+    centre's scatter is +-0.0005 L from round-off alone (a bound of 0.0043 failed under -O1). A
+    broken term (viscosity, pressure, the walls' no-slip) moves these by far more; nx = 50
+    divides the profile errors by 2-7."""
     from sph_jax.jobs import cavity as job
 
     s = job.run(str(tmp_path), re=100.0, nx=20, progress=False)
     assert s["steady"] and not s["failed"] and s["dtype"] == "float32", s
     e = s["errors"]
-    assert e["converged_u_rms"] <= 0.0221 and e["converged_v_rms"] <= 0.0088, e
-    assert e["converged_vortex_distance"] <= 0.0043, e
-    assert 0 < e["converged_psi_min_rel"] <= 0.050, e
-    assert e["ghia_u_rms"] <= 0.020 and e["ghia_v_rms"] <= 0.0131, e
+    assert e["converged_u_rms"] <= 0.0065 and e["converged_v_rms"] <= 0.0055, e
+    assert e["converged_vortex_distance"] <= 0.006, e
+    assert abs(e["converged_psi_min_rel"]) <= 0.015, e
+    assert e["ghia_u_rms"] <= 0.007 and e["ghia_v_rms"] <= 0.005, e
 
 
 def test_physical_units_are_dynamically_similar():
