@@ -278,7 +278,7 @@ def _plot(path, result):
 
     from ..analysis.plotting import subplots
 
-    fig, axes = subplots(1, 2, figsize=(10, 4))
+    fig, axes = subplots(1, 2, figsize=(10, 5))
     for cname, rows in result.items():
         for ax, key in zip(axes, ("converged_u_rms", "converged_v_rms")):
             for re in sorted({r["re"] for r in rows}):
@@ -291,8 +291,9 @@ def _plot(path, result):
         ax.set(xlabel="wall time [s] (2 CPU cores)", ylabel=f"{key} RMS vs converged",
                title=f"{key} on the centreline")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()  # below the plots: inside, it hid lines
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=7)
+    fig.tight_layout(rect=(0, 0.17, 1, 1))
     fig.savefig(path, dpi=120)
 
 
