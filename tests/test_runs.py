@@ -137,3 +137,28 @@ def test_a_sweep_with_a_failing_member_exits_non_zero(tmp_path):
     m = s["members"][0]
     assert m["status"] == "failed" and "stopped at step" in m["message"]
     assert _summary(out / "re100")["status"] == "failed"
+
+
+def test_ctrl_c_in_the_last_chunk_keeps_a_finished_run_finished():
+    """Ctrl-C that lands in the chunk that finishes the run (here, every member reached its
+    step count; at a steady stop the same) leaves a complete result, not an interrupted one:
+    it used to raise RunInterrupted, and the job wrote status "interrupted" over a finished
+    run."""
+    import threading
+
+    from sph_jax.cases import cavity
+    from sph_jax.driver.runs import run
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("SIGINT handlers are only installed in the main thread")
+    scene, state, params = cavity.setup(re=100.0, nx=6)
+
+    class LastChunkCtrlC:  # SIGINT to this process as the last chunk is reported
+        def on_chunk(self, report):
+            if report.n_steps >= 20:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    r = run(scene, state, params, n_steps=20, chunk_steps=10, progress=False,
+            sink=LastChunkCtrlC())
+    assert not r.interrupted and not r.failed and r.n_steps == 20, r.message
+    assert r.message == "completed"

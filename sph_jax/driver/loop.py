@@ -269,7 +269,12 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                                               steady=tr.steady, message=tr.message))
                 bar.update(k)
                 if ctrl_c.requested:
-                    raise KeyboardInterrupt
+                    if any(t.done < stop and not (t.steady or t.failed)
+                           for t, stop in zip(tracks[:b], members.stop_step)):
+                        raise KeyboardInterrupt
+                    # the chunk it landed in finished every member: nothing left to stop
+                    print("Ctrl-C came as the run finished: its results are complete",
+                          file=sys.stderr, flush=True)
         except KeyboardInterrupt as exc:
             bar.close()
             steps, t = np.asarray(states.step), np.asarray(states.t, float)
