@@ -212,13 +212,11 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
     with _CtrlC() as ctrl_c:
         try:
             while True:
-                done = np.array([t.done for t in tracks])
-                active = (done < members.stop_step) & ~np.array([t.steady or t.failed
-                                                                 for t in tracks])
-                active[b:] = False
+                active = _running(tracks, members, b)
                 if not active.any():
                     break
                 # each member its own remaining steps: none runs past its end time
+                done = np.array([t.done for t in tracks])
                 n_run = np.where(active, np.minimum(chunk_steps, members.stop_step - done), 0)
                 k = int(n_run.max())
                 t0 = time.perf_counter()
@@ -269,8 +267,7 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                                               steady=tr.steady, message=tr.message))
                 bar.update(k)
                 if ctrl_c.requested:
-                    if any(t.done < stop and not (t.steady or t.failed)
-                           for t, stop in zip(tracks[:b], members.stop_step)):
+                    if _running(tracks, members, b).any():
                         raise KeyboardInterrupt
                     # the chunk it landed in finished every member: nothing left to stop
                     print("Ctrl-C came as the run finished: its results are complete",
@@ -285,6 +282,15 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
             raise RunInterrupted(f"interrupted (Ctrl-C) after {where}", outcome(True)) from exc
     bar.close()
     return outcome()
+
+
+def _running(tracks, members: Members, b: int) -> np.ndarray:
+    """``(B,)`` bool: the members still to run (short of their step count, neither steady nor
+    failed); the padding past the ``b`` real members never runs."""
+    active = np.array([t.done < stop and not (t.steady or t.failed)
+                       for t, stop in zip(tracks, members.stop_step)])
+    active[b:] = False
+    return active
 
 
 def _failure(m, code, fail_step, dt, single, reallocations) -> str:
