@@ -33,6 +33,9 @@ def test_scene_validation():
         Scene(dim=2, n_fluid=1, box_lo=(0.0, 0.0), box_hi=(1.0, -1.0))
     with pytest.raises(ValueError, match="neighbour_capacity"):
         Scene(dim=2, n_fluid=1, neighbour_capacity=0)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="wall_neighbour_capacity must be None or an int >= 1"):
+            Scene(dim=2, n_fluid=1, wall_neighbour_capacity=bad)
 
 
 @pytest.mark.parametrize("name, value", [
@@ -182,7 +185,8 @@ def test_bad_state_values_are_rejected():
                     progress=False)
 
 
-@pytest.mark.parametrize("name", ["neighbour_capacity", "cell_capacity"])
+@pytest.mark.parametrize("name", ["neighbour_capacity", "cell_capacity",
+                                  "wall_neighbour_capacity"])
 def test_buffers_too_small_for_the_start_are_rejected(name):
     scene, state, params = _small()
     with pytest.raises(ValueError, match=f"Scene.{name} must be >= "):

@@ -101,12 +101,16 @@ def test_rates_on_grid_equal_all_pairs():
     v[:nf] = rng.normal(size=(nf, 2)) * 0.1
     st = sph_jax.State.create(x=x, v=v, rho=state.rho, m=state.m, kind=state.kind)
     scene = nbl.allocate(scene, x)
+    assert scene.wall_slots < scene.neighbour_capacity  # the walls read fewer slots
     grid = evaluate_rates(scene, st, nbl.build(scene, st.x), params, st.rho[:nf])
-    full = evaluate_rates(scene, st, _all_pairs_list(scene, scene.n), params, st.rho[:nf])
+    # every pair, out of reach included, and not packed within reach: its walls read every slot
+    every = scene.replace(wall_neighbour_capacity=None)
+    full = evaluate_rates(every, st, _all_pairs_list(scene, scene.n), params, st.rho[:nf])
     for name in ("rho", "p", "dvdt", "dvtdt"):
         np.testing.assert_allclose(getattr(grid, name), getattr(full, name), rtol=1e-10,
                                    atol=1e-10, err_msg=name)
     assert float(jnp.max(jnp.abs(grid.dvdt))) > 0.1  # non-trivial forces were compared
+    assert float(jnp.max(jnp.abs(grid.p[nf:] - grid.p[nf:].min()))) > 0.1  # and wall pressures
 
 
 def test_runner_reallocates_on_overflow_and_gives_the_same_result():
@@ -122,6 +126,50 @@ def test_runner_reallocates_on_overflow_and_gives_the_same_result():
     assert (res.scene.neighbour_capacity, res.scene.cell_capacity) != (
         tight.neighbour_capacity, tight.cell_capacity)
     np.testing.assert_allclose(res.state.x, ref.state.x, atol=1e-12)
+
+
+def test_walls_read_only_their_rows_slots_and_a_fuller_wall_row_grows_them():
+    """A wall row holds fluid neighbours on one side only: the wall stage reads its first
+    ``wall_neighbour_capacity`` slots. A wall row with more sets its own bit, which grows that
+    capacity alone (allocate's rule at the positions), and the rates then equal those that
+    read every slot."""
+    from sph_jax.engine.capacity import grow_buffers
+
+    scene, state, params = sph_jax.cases.cavity.setup(re=100.0, nx=10)
+    nf, k = scene.n_fluid, scene.neighbour_capacity
+    assert scene.wall_neighbour_capacity < k / 2  # 40 of 87 slots
+    x = np.asarray(state.x, np.float64)
+    start_need = int(nbl.cell_counts(scene, x)[1][nf:].max())
+    scene = scene.replace(wall_neighbour_capacity=start_need)  # no margin
+    squeezed = x.copy()
+    squeezed[:nf, 1] *= 0.9  # the fluid pushed 10 % towards the bottom wall (y = 0)
+    counts = nbl.brute_force_counts(scene, squeezed)
+    need = int(counts[nf:].max())
+    assert need > scene.wall_neighbour_capacity and counts.max() <= k
+    nl = nbl.build(scene, jnp.asarray(squeezed))
+    assert int(nl.status) == int(Status.WALL_NEIGHBOUR_OVERFLOW)  # not the fluid rows' bit
+    grown = grow_buffers(scene, int(nl.status), squeezed)
+    assert grown.wall_neighbour_capacity == int(np.ceil(need * 1.1)) + 2
+    assert (grown.neighbour_capacity, grown.cell_capacity) == (k, scene.cell_capacity)
+    nl = nbl.build(grown, jnp.asarray(squeezed))
+    assert int(nl.status) == 0
+    st = sph_jax.State.create(x=squeezed, v=np.zeros_like(squeezed), rho=state.rho, m=state.m,
+                              kind=state.kind)
+    some = evaluate_rates(grown, st, nl, params, st.rho[:nf])
+    every = evaluate_rates(grown.replace(wall_neighbour_capacity=None), st, nl, params,
+                           st.rho[:nf])
+    for name in ("rho", "p", "dvdt"):
+        np.testing.assert_allclose(getattr(some, name), getattr(every, name), rtol=1e-12,
+                                   atol=1e-12, err_msg=name)
+    assert float(jnp.ptp(some.p[nf:])) > 1.0  # the walls carry the squeezed fluid's pressure
+    # a run that starts with exactly the walls' need reallocates as the flow moves and ends
+    # where a run whose walls read every slot does
+    res = sph_jax.run(scene, state, params, n_steps=400, chunk_steps=50, progress=False)
+    ref = sph_jax.run(scene.replace(wall_neighbour_capacity=None), state, params, n_steps=400,
+                      chunk_steps=50, progress=False)
+    assert res.n_reallocations >= 1 and ref.n_reallocations == 0 and not res.failed
+    assert res.scene.wall_neighbour_capacity > start_need
+    np.testing.assert_allclose(res.state.x, ref.state.x, rtol=0, atol=1e-12)
 
 
 def _match_rows(a, b):

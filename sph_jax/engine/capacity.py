@@ -44,20 +44,30 @@ def grow_buffers(scene: Scene, code: int, x) -> Scene:
     xs = x.reshape((-1,) + x.shape[-2:])
     if code & Status.SMOOTHING_LENGTH:
         sized = [nbl.allocate(scene.replace(h_max=1.25 * scene.h_max), xb) for xb in xs]
-        scene = sized[0].replace(cell_capacity=max(s.cell_capacity for s in sized),
-                                 neighbour_capacity=max(s.neighbour_capacity for s in sized))
+        scene = sized[0].replace(**{f: _largest(sized, f) for f in _FIELDS.values()})
         code &= ~int(Status.SMOOTHING_LENGTH)
-    if not code & (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW):
+    if not code & sum(int(b) for b in _FIELDS):
         return scene
     need = [nbl.allocate(scene, xb) for xb in xs]
     kw = {}
-    for bit, field in ((Status.NEIGHBOUR_OVERFLOW, "neighbour_capacity"),
-                       (Status.CELL_OVERFLOW, "cell_capacity")):
-        if code & bit:
-            old = getattr(scene, field)
-            kw[field] = max(int(math.ceil(old * MIN_GROWTH)) + 1,
-                            max(getattr(s, field) for s in need))
-    return scene.replace(**kw)
+    for bit, field in _FIELDS.items():
+        old = getattr(scene, field)
+        if code & bit and old is not None:
+            kw[field] = max(int(math.ceil(old * MIN_GROWTH)) + 1, _largest(need, field))
+    scene = scene.replace(**kw)
+    if scene.wall_neighbour_capacity is not None:  # a wall row never holds more than K
+        scene = scene.replace(wall_neighbour_capacity=scene.wall_slots)
+    return scene
+
+
+# each overflow bit and the capacity it grows
+_FIELDS = {Status.NEIGHBOUR_OVERFLOW: "neighbour_capacity", Status.CELL_OVERFLOW: "cell_capacity",
+           Status.WALL_NEIGHBOUR_OVERFLOW: "wall_neighbour_capacity"}
+
+
+def _largest(scenes, field):
+    values = [getattr(s, field) for s in scenes if getattr(s, field) is not None]
+    return max(values) if values else None
 
 
 def fit_capacity(scene: Scene, state: State, params_list, n_steps: int, *,
@@ -86,4 +96,6 @@ def fit_capacity(scene: Scene, state: State, params_list, n_steps: int, *,
         else:
             raise SimulationError(f"fit_capacity: still overflowing after {max_reallocations} "
                                   "reallocations", final)
-    return scene.replace(neighbour_capacity=scene.neighbour_capacity + 1)
+    wall_k = scene.wall_neighbour_capacity
+    return scene.replace(neighbour_capacity=scene.neighbour_capacity + 1,
+                         wall_neighbour_capacity=None if wall_k is None else wall_k + 1)

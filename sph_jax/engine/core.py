@@ -59,6 +59,7 @@ class Status(enum.IntFlag):
     INVALID_PARAMS = 64
     TIME_REVERSED = 128
     COINCIDENT = 256
+    WALL_NEIGHBOUR_OVERFLOW = 512
 
 
 _STATUS_TEXT = {
@@ -73,6 +74,8 @@ _STATUS_TEXT = {
     Status.SMOOTHING_LENGTH: "smoothing length grew past Scene.h_max (grid cut-off too short)",
     Status.CELL_OVERFLOW: "cell list overflow (more particles in a cell than capacity)",
     Status.NEIGHBOUR_OVERFLOW: "neighbour list overflow (more neighbours than capacity)",
+    Status.WALL_NEIGHBOUR_OVERFLOW: "wall rows' neighbour overflow (a wall particle has more "
+                                    "neighbours than Scene.wall_neighbour_capacity)",
 }
 
 # the fixed priority in which causes are reported (the first is the cause)
@@ -100,7 +103,8 @@ BLOCK_MIN_ROWS = 256
 
 
 # the bits the host driver mends by growing buffers (and rerunning the chunk)
-OVERFLOW = Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
+OVERFLOW = (Status.NEIGHBOUR_OVERFLOW | Status.CELL_OVERFLOW | Status.SMOOTHING_LENGTH
+            | Status.WALL_NEIGHBOUR_OVERFLOW)
 
 
 class SimulationError(RuntimeError):
@@ -157,6 +161,13 @@ class Scene:
       skin: Verlet skin added to the cut-off [m]; the list is rebuilt when a
         particle has moved more than ``skin / 2`` since the last build.
       neighbour_capacity: neighbours stored per particle (static buffer size).
+      wall_neighbour_capacity: slots of a wall (or moving) particle's row that the wall
+        stage reads (``None``: all ``neighbour_capacity``). Rows are packed left, so the first
+        slots hold them all while no wall row has more neighbours; a build that finds more sets
+        ``Status.WALL_NEIGHBOUR_OVERFLOW`` (the driver reallocates). ``neighbours.allocate``
+        sizes it: a wall particle sees the fluid on one side only (the generalized walls keep
+        no wall-wall pairs), at most 33 neighbours where the fluid rows need 73 (cavity,
+        nx = 50), and the wall stage's pair arithmetic shrinks with it.
       cell_capacity: particles stored per grid cell.
       sort_by_cell: at every neighbour-list rebuild, reorder the fluid particles by
         grid cell (row-major) so that neighbours sit close in memory (walls never
@@ -280,6 +291,7 @@ class Scene:
     h_max: float = 0.05
     skin: float = 0.0
     neighbour_capacity: int = 32
+    wall_neighbour_capacity: int | None = None
     cell_capacity: int = 16
     sort_by_cell: bool = False
     row_block: int | None = None
@@ -359,6 +371,10 @@ class Scene:
         for name in ("neighbour_capacity", "cell_capacity"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {name}={getattr(self, name)!r}")
+        wk = self.wall_neighbour_capacity
+        if wk is not None and (not isinstance(wk, int) or isinstance(wk, bool) or wk < 1):
+            raise ValueError(f"wall_neighbour_capacity must be None or an int >= 1, got "
+                             f"wall_neighbour_capacity={wk!r}")
         _choice("density", self.density, DENSITY_SCHEMES)
         _choice("pressure_form", self.pressure_form, PRESSURE_FORMS)
         _choice("wall_model", self.wall_model, WALL_MODELS)
@@ -433,6 +449,13 @@ class Scene:
         """Rows per block of the neighbour build, ``None`` for all at once (``build_block``)."""
         return _block(self.build_block, self.n, 3**self.dim * self.cell_capacity,
                       BUILD_BLOCK_THRESHOLD)
+
+    @property
+    def wall_slots(self) -> int:
+        """Slots of a wall row the wall stage reads: ``wall_neighbour_capacity``, at most
+        ``neighbour_capacity``."""
+        wk = self.wall_neighbour_capacity
+        return self.neighbour_capacity if wk is None else min(wk, self.neighbour_capacity)
 
     @property
     def cutoff(self) -> float:

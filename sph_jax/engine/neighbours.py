@@ -8,8 +8,9 @@ Design after jax-md's ``partition.py``:
   with a safety factor. Capacities are static: a new capacity recompiles.
 * ``build(scene, x)`` is jittable and returns a ``NeighbourList`` with fixed shapes.
   Empty slots hold the sentinel index ``N`` (one past the last particle); consumers
-  mask with ``idx < N``. Occupancy above capacity sets ``Status`` bits, never a
-  silent truncation going unnoticed: the host driver reallocates and reruns.
+  mask with ``idx < N``. Each row's neighbours are packed left (its first slots). Occupancy
+  above capacity sets ``Status`` bits, never a silent truncation going unnoticed: the host
+  driver reallocates and reruns.
 * ``update(scene, nl, x)`` reuses the list while no particle has moved more than
   ``scene.skin / 2`` since the last build (Verlet list), otherwise rebuilds.
 * Past ``core.BUILD_BLOCK_THRESHOLD`` candidate slots ``build`` runs over blocks of rows
@@ -58,6 +59,10 @@ back with the commit before the two-level count in ``_pack`` (``_slots``):
 * Wall-wall pairs cost nothing here: the block is dense and ``K`` is set by the fullest
   fluid row, so keeping them changes no shape (471 / 131 steps/s with them): dropping
   them only empties slots of the wall rows (which mask to fluid neighbours anyway).
+  Since 2026-12-23 the wall stage reads only a wall row's first
+  ``Scene.wall_neighbour_capacity`` slots (40 of 87 in the cavity; rows are packed left,
+  and a fuller wall row sets ``Status.WALL_NEIGHBOUR_OVERFLOW``): docs/performance.md,
+  "The wall rows' own capacity".
 * Memory order does not matter on this CPU: a fluid randomly permuted at the start runs
   as fast as the lattice order (485 / 124 steps/s; 26.2 steps/s either way at nx = 200,
   N = 43k), since the gathers' working set stays in cache. ``Scene.sort_by_cell``
@@ -263,6 +268,10 @@ def build(scene: Scene, x: Array, n_builds: Array | None = None) -> NeighbourLis
             lambda rows: (_pack(scene, *_row_pairs(scene, x, table, rows)), None), n, block)
     status = (jnp.where(jnp.max(counts) > k, int(Status.NEIGHBOUR_OVERFLOW), 0)
               | jnp.where(table.overflow, int(Status.CELL_OVERFLOW), 0)).astype(jnp.int32)
+    if scene.wall_neighbour_capacity is not None and n > scene.n_fluid:
+        # the wall stage reads a wall row's first wall_slots slots (Scene.wall_neighbour_capacity)
+        status = status | jnp.where(jnp.max(counts[scene.n_fluid:]) > scene.wall_slots,
+                                    int(Status.WALL_NEIGHBOUR_OVERFLOW), 0).astype(jnp.int32)
     nb0 = jnp.zeros((), jnp.int32) if n_builds is None else n_builds
     return NeighbourList(idx=idx, x_ref=x, status=status, n_builds=nb0 + 1)
 
@@ -370,20 +379,25 @@ def allocate(scene: Scene, x, *, capacity_multiplier: float = 1.25, extra: int =
     """Host-side: size ``cell_capacity`` and ``neighbour_capacity`` for positions ``x``.
 
     Counts the actual maximum occupancy with numpy (``cell_counts``, linear in N) and returns
-    ``scene.replace(cell_capacity=..., neighbour_capacity=...)`` holding
-    ``ceil(occupancy * multiplier) + extra``. Not jittable. The neighbour
-    margin is small on purpose: every slot costs pair arithmetic each step,
-    while an overflow only costs a reallocation and a rerun of one chunk.
+    ``scene.replace(cell_capacity=..., neighbour_capacity=..., wall_neighbour_capacity=...)``
+    holding ``ceil(occupancy * multiplier) + extra``; the wall rows' capacity (the fullest
+    wall or moving row, with the neighbour margin, ``Scene.wall_neighbour_capacity``) is
+    ``None`` without such rows. Not jittable. The neighbour margin is small on purpose: every
+    slot costs pair arithmetic each step, while an overflow only costs a reallocation and a
+    rerun of one chunk.
     """
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 2 or x.shape != (scene.n, scene.dim):
         raise ValueError(f"x must have shape {(scene.n, scene.dim)}, got x.shape={x.shape}")
     cell_occ, counts, _ = cell_counts(scene, x)
-    return scene.replace(
-        cell_capacity=int(math.ceil(cell_occ * capacity_multiplier)) + extra,
-        neighbour_capacity=max(1, int(math.ceil(int(counts.max()) * neighbour_multiplier))
-                               + neighbour_extra),
-    )
+
+    def room(c):
+        return max(1, int(math.ceil(int(c) * neighbour_multiplier)) + neighbour_extra)
+
+    k = room(counts.max())
+    wall_k = min(room(counts[scene.n_fluid:].max()), k) if scene.n > scene.n_fluid else None
+    return scene.replace(cell_capacity=int(math.ceil(cell_occ * capacity_multiplier)) + extra,
+                         neighbour_capacity=k, wall_neighbour_capacity=wall_k)
 
 
 def _host_cells(scene: Scene, x: np.ndarray) -> np.ndarray:

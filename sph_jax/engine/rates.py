@@ -138,11 +138,14 @@ _gather = nbl.gather
 _take = nbl.take_rows
 
 
-def _rows(scene: Scene, kern, state: State, params: Params, nl, rows, gradients: bool):
-    """Pair geometry of the target rows ``rows = (lo, size)``, the pair smoothing length and
-    W(0, h_i)."""
+def _rows(scene: Scene, kern, state: State, params: Params, nl, rows, gradients: bool,
+          slots: int | None = None):
+    """Pair geometry of the target rows ``rows = (lo, size)`` (their first ``slots``
+    neighbour slots, default all), the pair smoothing length and W(0, h_i)."""
     x, n = state.x, scene.n
     idx = _take(nl.idx, rows)
+    if slots is not None and slots < idx.shape[1]:
+        idx = idx[:, :slots]  # rows are packed left (Scene.wall_neighbour_capacity)
     xij = nbl.displacement(scene, _take(x, rows)[:, None, :], _gather(x, idx))
     if scene.smoothing_length == "constant":
         h, h_self = params.h, params.h
@@ -264,7 +267,8 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
     pw = None
     if nw and scene.wall_model != "none":
         pw, _, w0_w = _rows(scene, kern, state, params, nl, (nf, nw),
-                            scene.viscosity == "strain_rate")
+                            scene.viscosity == "strain_rate",
+                            slots=scene.wall_neighbour_capacity)
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), x.dtype), params.h, dim)
     if pw is not None and scene.wall_model == "adami":
         fluid_mask = pw.j < nf  # extrapolate from the fluid neighbours only

@@ -72,9 +72,9 @@ def check_inputs(scene, state, params, *, capacity: bool = True) -> None:
     if capacity and concrete(state.x):
         sized = allocate(scene, np.asarray(state.x), capacity_multiplier=1.0, extra=0,
                              neighbour_multiplier=1.0, neighbour_extra=0)
-        for name in ("neighbour_capacity", "cell_capacity"):
+        for name in ("neighbour_capacity", "cell_capacity", "wall_neighbour_capacity"):
             need, have = getattr(sized, name), getattr(scene, name)
-            if need > have:
+            if have is not None and need is not None and need > have:
                 raise ValueError(
                     f"Scene.{name} must be >= {need} (what the initial positions already need), "
                     f"got {name}={have}; size it with neighbours.allocate(scene, state.x)")

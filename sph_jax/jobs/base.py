@@ -324,6 +324,7 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
                "particle_steps_per_s": result.steps_per_s * p.scene.n,
                "n_reallocations": result.n_reallocations,
                "neighbour_capacity": result.scene.neighbour_capacity,
+               "wall_neighbour_capacity": result.scene.wall_neighbour_capacity,
                "steady_check": result.steady_check,
                "dtype": str(np.asarray(result.state.x).dtype)}
     analysis = None
