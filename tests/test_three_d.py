@@ -143,7 +143,9 @@ def test_rates_on_the_3d_grid_equal_all_pairs():
     st = sph_jax.State.create(x=x, v=v, rho=state.rho, m=state.m, kind=state.kind)
     scene = nbl.allocate(scene, x)
     grid = evaluate_rates(scene, st, nbl.build(scene, st.x), params, st.rho[:nf])
-    full = evaluate_rates(scene, st, _all_pairs_list(scene, scene.n), params, st.rho[:nf])
+    # every pair, not packed within reach: its walls read every slot
+    every = scene.replace(wall_neighbour_capacity=None)
+    full = evaluate_rates(every, st, _all_pairs_list(scene, scene.n), params, st.rho[:nf])
     for name in ("rho", "p", "dvdt"):
         np.testing.assert_allclose(getattr(grid, name), getattr(full, name), rtol=1e-10,
                                    atol=1e-10, err_msg=name)

@@ -101,7 +101,9 @@ class NeighbourList(eqx.Module):
     """Dense neighbour block.
 
     Attributes:
-      idx: ``(N, K)`` int32 neighbour indices, sentinel ``N`` in empty slots.
+      idx: ``(N, K)`` int32 neighbour indices, sentinel ``N`` in empty slots; each row's
+        neighbours packed left (``build``), which ``Scene.wall_neighbour_capacity`` relies on:
+        a list made another way goes with a scene whose ``wall_neighbour_capacity`` is None.
       x_ref: ``(N, dim)`` positions at the last build (for the skin check).
       status: int32 ``Status`` bits of the last build (overflow).
       n_builds: int32 number of builds so far (diagnostic).

@@ -101,6 +101,7 @@ def _one(nx: int, dtype: str, n_steps: int, case: str = "cavity") -> dict:
             "n_steps": n_steps, "setup_s": setup_s, "compile_s": c1 - c2,
             "steps_per_s": n_steps / best, "particle_steps_per_s": n_steps * scene.n / best,
             "neighbour_capacity": scene.neighbour_capacity,
+            "wall_neighbour_capacity": scene.wall_neighbour_capacity,
             "cell_capacity": scene.cell_capacity,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "device": str(jax.devices()[0])}
