@@ -26,6 +26,18 @@ __all__ = ["grow_buffers", "fit_capacity"]
 MIN_GROWTH = 1.1
 
 
+# each overflow bit and the capacity it grows
+_FIELDS = {Status.NEIGHBOUR_OVERFLOW: "neighbour_capacity", Status.CELL_OVERFLOW: "cell_capacity",
+           Status.WALL_NEIGHBOUR_OVERFLOW: "wall_neighbour_capacity"}
+_GROWN = OVERFLOW & ~Status.SMOOTHING_LENGTH  # the bits of _FIELDS
+
+
+def _largest(scenes, field):
+    """The largest ``field`` of ``scenes`` (None where every one has None)."""
+    values = [getattr(s, field) for s in scenes if getattr(s, field) is not None]
+    return max(values) if values else None
+
+
 def grow_buffers(scene: Scene, code: int, x) -> Scene:
     """Larger buffers after an overflow ``code`` (``Status`` bits), sized where it happened.
 
@@ -46,7 +58,7 @@ def grow_buffers(scene: Scene, code: int, x) -> Scene:
         sized = [nbl.allocate(scene.replace(h_max=1.25 * scene.h_max), xb) for xb in xs]
         scene = sized[0].replace(**{f: _largest(sized, f) for f in _FIELDS.values()})
         code &= ~int(Status.SMOOTHING_LENGTH)
-    if not code & sum(int(b) for b in _FIELDS):
+    if not code & _GROWN:
         return scene
     need = [nbl.allocate(scene, xb) for xb in xs]
     kw = {}
@@ -58,16 +70,6 @@ def grow_buffers(scene: Scene, code: int, x) -> Scene:
     if scene.wall_neighbour_capacity is not None:  # a wall row never holds more than K
         scene = scene.replace(wall_neighbour_capacity=scene.wall_slots)
     return scene
-
-
-# each overflow bit and the capacity it grows
-_FIELDS = {Status.NEIGHBOUR_OVERFLOW: "neighbour_capacity", Status.CELL_OVERFLOW: "cell_capacity",
-           Status.WALL_NEIGHBOUR_OVERFLOW: "wall_neighbour_capacity"}
-
-
-def _largest(scenes, field):
-    values = [getattr(s, field) for s in scenes if getattr(s, field) is not None]
-    return max(values) if values else None
 
 
 def fit_capacity(scene: Scene, state: State, params_list, n_steps: int, *,
