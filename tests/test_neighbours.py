@@ -297,3 +297,35 @@ def test_grow_buffers_sizes_the_list_where_it_overflowed():
     # several members (B, N, dim): the largest need of them
     both = grow_buffers(scene, int(Status.NEIGHBOUR_OVERFLOW), np.stack([x, squeezed]))
     assert both.neighbour_capacity == grown.neighbour_capacity
+
+
+def test_gather_from_memory_is_the_plain_gather_in_value_derivatives_and_vmap():
+    """``gather(..., from_memory=True)`` passes its table through ``materialised``: the same
+    values, forward and reverse derivatives and batching as the plain gather (independent
+    reference: numpy indexing and the analytic derivative of sin), and its while loop, the
+    fusion barrier, survives XLA's optimisation (it is what makes the gather read memory:
+    docs/performance.md, "The momentum stage's gather from memory")."""
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.normal(size=(30, 3)))
+    idx = jnp.asarray(rng.integers(0, 31, (20, 7)), jnp.int32)  # 30: the sentinel
+
+    def f(x, from_memory):
+        return nbl.gather(jnp.sin(x), idx, from_memory=from_memory)
+
+    expected = np.concatenate([np.sin(np.asarray(x)), np.zeros((1, 3))])[np.asarray(idx)]
+    np.testing.assert_array_equal(np.asarray(f(x, True)), expected)
+    w = jnp.asarray(rng.normal(size=(20, 7, 3)))
+    loss = lambda x, fm: jnp.sum(w * f(x, fm))  # noqa: E731
+    g = jax.grad(loss)(x, True)
+    g_ref = np.zeros((31, 3))
+    np.add.at(g_ref, np.asarray(idx), np.asarray(w))
+    np.testing.assert_allclose(np.asarray(g), g_ref[:30] * np.cos(np.asarray(x)), rtol=1e-12)
+    t = jnp.asarray(rng.normal(size=x.shape))
+    _, jv = jax.jvp(lambda x: loss(x, True), (x,), (t,))
+    np.testing.assert_allclose(float(jv), float(jnp.sum(g * t)), rtol=1e-12)
+    xs = jnp.stack([x, 2 * x])
+    np.testing.assert_array_equal(np.asarray(jax.vmap(lambda x: f(x, True))(xs)),
+                                  np.asarray(jax.vmap(lambda x: f(x, False))(xs)))
+    # with the indices traced, as the neighbour list always is (constant ones fold the loop)
+    hlo = jax.jit(lambda x, i: nbl.gather(jnp.sin(x), i, from_memory=True)).lower(x, idx)
+    assert " while(" in hlo.compile().as_text()

@@ -199,11 +199,47 @@ def candidates_at(scene: Scene, x: Array, points: Array):
     return _stencil(scene, table, points), table.overflow
 
 
-def gather(values: Array, idx: Array) -> Array:
+def gather(values: Array, idx: Array, *, from_memory: bool = False) -> Array:
     """``values`` ``(N, ...)`` at neighbour indices ``idx`` (any shape); the sentinel ``N``
-    reads zeros."""
+    reads zeros. ``from_memory``: compute the table into memory first (``materialised``),
+    for tables whose producers are dear (sums over neighbours)."""
     pad = jnp.concatenate([values, jnp.zeros((1,) + values.shape[1:], values.dtype)])
+    if from_memory:
+        pad = materialised(pad, idx.ravel()[0])
     return pad[idx]
+
+
+@jax.custom_jvp
+def materialised(values: Array, token: Array) -> Array:
+    """``values``, computed into memory before any consumer reads them (a fusion barrier).
+
+    XLA:CPU fuses the producers of a gathered table into the gather, so every neighbour
+    slot recomputes its particle's entries: the momentum stage's packed gather (7 columns
+    per slot at nx = 50) re-evaluated the walls' kernel-weighted velocity sum for each slot
+    that reads a wall particle, 1/3 of the step with PySPH's method (``docs/performance.md``,
+    "The momentum stage's gather from memory"). ``lax.optimization_barrier`` does not stop
+    it (XLA:CPU expands it away before fusion), nor does an identity ``cond`` (inlined as a
+    select); no fusion crosses a while loop whose trip count XLA cannot know, so the table
+    passes once through one: ``token`` is any traced int32 scalar (a constant one lets XLA
+    fold the loop away), and the loop runs once whatever its value. Tangents pass through
+    unchanged (linear: reverse mode transposes them; the loop is never differentiated).
+    Returns ``values``, the same numbers (a -0.0 reads +0.0).
+    """
+    if not jnp.issubdtype(values.dtype, jnp.inexact):
+        return values  # integer tables: cheap producers, and XLA would fold the loop away
+    one = (token > jnp.iinfo(jnp.int32).min).astype(jnp.int32)  # 1, unknown to XLA
+
+    def body(c):
+        a, i = c
+        return a + i.astype(a.dtype) * 0, i + 1  # x * 0.0 is not folded: XLA keeps the loop
+
+    return jax.lax.while_loop(lambda c: c[1] < one, body, (values, jnp.zeros_like(one)))[0]
+
+
+@materialised.defjvp
+def _materialised_jvp(primals, tangents):
+    values, token = primals
+    return materialised(values, token), tangents[0]
 
 
 def take_rows(values: Array, rows) -> Array:

@@ -353,7 +353,7 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
         cols.append(c_all[:, None])
     if eps is not None:
         cols.append(eps.reshape(n, dim * dim))
-    feats = _gather(jnp.concatenate(cols, axis=1), pf.j)
+    feats = _gather(jnp.concatenate(cols, axis=1), pf.j, from_memory=True)
     rho_j = jnp.where(pf.mask, feats[..., 0], 1.0)  # never divide by a padded zero
     p_j, vol_j, v_j = feats[..., 1], feats[..., 2], feats[..., 3:3 + dim]
     c = 3 + dim
