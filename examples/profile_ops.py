@@ -22,8 +22,9 @@ import tempfile
 
 import jax
 
-METHODS = {"default": {}, "pysph": {"kernel": "quintic", "h_factor": 1.0,
-                                    "wall_velocity": "adami"}}
+from sph_jax.studies.bench_pysph import PYSPH_METHOD
+
+METHODS = {"default": {}, "pysph": PYSPH_METHOD}
 
 
 def _frames(hlo):

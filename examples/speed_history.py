@@ -25,6 +25,8 @@ import tempfile
 
 from speed_ablation import TIMED  # examples/ is on sys.path when run as a script
 
+from sph_jax.studies.bench_pysph import PYSPH_METHOD
+
 CHILD = r"""
 import json, sys, time
 import jax, sph_jax
@@ -44,8 +46,7 @@ if room:  # a bare rollout cannot reallocate: room for the lid's start
 """
 
 
-METHODS = {"default": {}, "pysph": {"kernel": "quintic", "h_factor": 1.0,
-                                    "wall_velocity": "adami"}}
+METHODS = {"default": {}, "pysph": PYSPH_METHOD}
 
 
 def _git(*args, cwd=None):

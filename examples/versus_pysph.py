@@ -28,11 +28,10 @@ import jax
 
 import sph_jax
 from sph_jax.cases import cavity
-from sph_jax.studies.bench_pysph import pysph_cavity
+from sph_jax.studies.bench_pysph import PYSPH_METHOD, pysph_cavity
 from sph_jax.studies.scaling import with_room
 
-CONFIGS = {"sph_jax, PySPH's method (quintic, h = dx, Adami walls)":
-           {"kernel": "quintic", "h_factor": 1.0, "wall_velocity": "adami"},
+CONFIGS = {"sph_jax, PySPH's method (quintic, h = dx, Adami walls)": PYSPH_METHOD,
            "sph_jax default (Wendland C4, h = 2 dx, quadratic walls)": {}}
 
 

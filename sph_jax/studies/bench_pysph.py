@@ -21,7 +21,11 @@ import re
 import subprocess
 import time
 
-__all__ = ["PYSPH_CONFIGS", "pysph_cavity", "pysph_bench"]
+__all__ = ["PYSPH_CONFIGS", "PYSPH_METHOD", "pysph_cavity", "pysph_bench"]
+
+# ``cases.cavity.setup`` options for the method of PySPH's cavity example, which sph_jax's
+# rows timed against it use: the quintic spline at h = dx with Adami's wall velocity
+PYSPH_METHOD = {"kernel": "quintic", "h_factor": 1.0, "wall_velocity": "adami"}
 
 PYSPH_CONFIGS = {"serial": [], "serial+cache": ["--cache-nnps"], "openmp": ["--openmp"],
                  "openmp+cache": ["--openmp", "--cache-nnps"]}
