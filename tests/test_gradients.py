@@ -14,7 +14,7 @@ from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_m
 from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
 from sph_jax.engine.rollouts import carry_storage, initialise
-from sph_jax.engine.step import make_step
+from sph_jax.engine.step import make_replay, make_step
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 
@@ -98,6 +98,40 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
         for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(g)):
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-10, atol=1e-14)
     assert all(abs(float(getattr(plain, name))) > 0 for name in NAMES)
+
+
+def _floats(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)
+            if jnp.issubdtype(jnp.result_type(x), jnp.inexact)]
+
+
+def test_replay_is_the_step_in_every_floating_output_at_rebuilds_and_at_a_failure(problem):
+    """The adjoint's reverse pass differentiates ``make_replay`` (no list update, no checks)
+    given the list and status the step ended with: it must give the step's floating outputs,
+    bit for bit, at steps that rebuild the list and at steps that keep it, and the frozen
+    input where the step fails (a NaN velocity, which ``check_status`` flags)."""
+    _, state, params, _ = problem
+    scene = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)[0]
+    small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
+    step, replay = jax.jit(make_step(small)), jax.jit(make_replay(small))
+    carry, rebuilt = initialise(small, state, params), 0
+    for _ in range(20):
+        out = step(carry, params)
+        again = replay(carry, params, out[1], out[0].status)
+        rebuilt += int(out[1].n_builds != carry[1].n_builds)
+        for a, b in zip(_floats(out), _floats(again)):
+            np.testing.assert_array_equal(b, a)
+        carry = out
+    assert rebuilt >= 3 and int(carry[0].status) == 0
+    bad = (eqx.tree_at(lambda s: s.v, carry[0], carry[0].v.at[0, 0].set(jnp.nan)), carry[1])
+    out = step(bad, params)
+    assert int(out[0].status) != 0 and int(out[0].fail_step) == int(bad[0].step) + 1
+    again = replay(bad, params, out[1], out[0].status)
+    for a, b, c in zip(_floats(out), _floats(again), _floats(bad)):
+        np.testing.assert_array_equal(b, a)
+        np.testing.assert_array_equal(b, c)  # frozen at the input
+    with pytest.raises(ValueError, match="sort_by_cell"):
+        make_replay(small.replace(sort_by_cell=True))
 
 
 def test_bad_checkpoint_option():

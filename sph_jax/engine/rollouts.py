@@ -27,7 +27,7 @@ from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
 from .core import Params, Scene, State
 from .rates import evaluate_rates
-from .step import make_step, param_bits
+from .step import make_replay, make_step, param_bits
 from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
@@ -188,11 +188,15 @@ def steps_up_to(step, carry, n, length: int, save_every: int | None = None, save
 class CarryStorage(NamedTuple):
     """What ``adjoint_scan_steps`` stores of each step's carry, and how it gets it back:
     ``store(carry) -> stored``; ``load(stored, cache) -> (carry, cache)``, run from the last
-    step to the first; ``start(final_carry) -> cache``."""
+    step to the first; ``start(final_carry) -> cache``. ``replay``: ``None`` (the reverse
+    pass differentiates ``step`` itself), or ``replay(carry, params, cache) -> carry``, the
+    step as the reverse pass may differentiate it given ``cache`` from the step after: the
+    same floating outputs as ``step``, at less cost."""
 
     store: Callable
     load: Callable
     start: Callable
+    replay: Callable | None = None
 
 
 FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache: (s, cache),
@@ -207,24 +211,34 @@ def carry_storage(scene: Scene) -> CarryStorage:
     the list it is at and rebuilds it from the stored ``x_ref`` where the stored ``n_builds``
     says the forward pass had rebuilt: as often as forward. A rebuilt list is the same list
     (the same function of the same positions), up to a pair at the cut-off, which the
-    Verlet skin keeps beyond the kernel's support. Scenes that reorder their rows at a build
-    (``Scene.sort_by_cell``) store the whole carry.
+    Verlet skin keeps beyond the kernel's support. Its cache is the next step's list and
+    status, with which each step is replayed (``step.make_replay``: no list update, no
+    checks) rather than differentiated whole: the rebuild inside the step would otherwise
+    run a second time. Scenes that reorder their rows at a build (``Scene.sort_by_cell``)
+    store the whole carry.
     """
     if scene.sort_by_cell:
         return FULL_CARRY
+    replay_step = make_replay(scene)
 
     def store(c):
         state, nl = c
         return state, (nl.x_ref, nl.status, nl.n_builds)
 
-    def load(stored, nl):
+    def load(stored, cache):
+        nl, _ = cache
         state, (x_ref, status, n_builds) = stored
         idx = jax.lax.cond(n_builds != nl.n_builds, lambda: nbl.build(scene, x_ref).idx,
                            lambda: nl.idx)
         nl = nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
-        return (state, nl), nl
+        return (state, nl), (nl, state.status)
 
-    return CarryStorage(store=store, load=load, start=lambda final: final[1])
+    def replay(c, params, cache):
+        nl_next, status_next = cache
+        return replay_step(c, params, nl_next, status_next)
+
+    return CarryStorage(store=store, load=load, start=lambda final: (final[1], final[0].status),
+                        replay=replay)
 
 
 def _inexact(x) -> bool:
@@ -252,10 +266,11 @@ def adjoint_scan_steps(step, carry, params, n_steps: int, storage=FULL_CARRY):
 
     The forward scan stores every step's input carry (``storage``, a ``CarryStorage``: all
     of it, or ``carry_storage(scene)``'s less); the backward scan runs, from the last step to the
-    first, one ``jax.vjp`` of ``step`` at its stored carry: the step recomputed and
-    transposed, the work of ``jax.checkpoint`` on the step; what it gains is what it need
-    not store (2026-12-21, nx = 30, ``examples/gradient_cost.py``: 5.7x the forward time
-    against 6.1x for ``"step"``, at 1.32 GB against 2.3 GB over 2000 steps). Reverse mode
+    first, one ``jax.vjp`` of ``step`` (or of ``storage.replay``, which skips what has no
+    derivative) at its stored carry: the step recomputed and transposed, the work of
+    ``jax.checkpoint`` on the step; what it gains is what it need not store (2026-12-21,
+    nx = 30, ``examples/gradient_cost.py``: 5.7x the forward time against 6.1x for
+    ``"step"``, at 1.32 GB against 2.3 GB over 2000 steps) and recompute. Reverse mode
     only (a ``custom_vjp``: no ``jax.jvp``).
     Returns ``(final_carry, None)``.
     """
@@ -273,9 +288,10 @@ def _adjoint_bwd(step, n_steps, storage, res, ct):
     ct_final, _ = ct
 
     def back(acc, s):
-        ct_c, ct_p, cache = acc
-        c_in, cache = storage.load(s, cache)
-        out, vjp = jax.vjp(step, c_in, params)
+        ct_c, ct_p, after = acc
+        c_in, cache = storage.load(s, after)
+        f = step if storage.replay is None else functools.partial(storage.replay, cache=after)
+        out, vjp = jax.vjp(f, c_in, params)
         g_c, g_p = vjp(_full_cotangent(ct_c, out))
         return (_float_part(g_c, c_in), jax.tree_util.tree_map(jnp.add, ct_p, g_p), cache), None
 

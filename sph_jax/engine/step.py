@@ -45,8 +45,8 @@ from .core import Params, Scene, State, Status
 from .ranges import traced_violations
 from .rates import evaluate_rates, wall_velocity
 
-__all__ = ["make_step", "drift", "complete", "evaluate_rates", "stable_dt", "wall_velocity",
-           "check_status", "param_bits"]
+__all__ = ["make_step", "make_replay", "drift", "advance", "complete", "evaluate_rates",
+           "stable_dt", "wall_velocity", "check_status", "param_bits"]
 
 
 def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
@@ -167,13 +167,10 @@ def drift(scene: Scene, state: State, params: Params):
     return mid, rho_start
 
 
-def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_start=None):
-    """Second half of a step: rates at the new positions, final kick, checks.
-
-    ``nl`` must already be valid for ``mid.x``. A state whose checks fail is
-    frozen at ``state`` (the last good one) with the cause in ``status`` and the
-    step in ``fail_step``.
-    """
+def advance(scene: Scene, mid: State, nl, params: Params, rho_start=None) -> State:
+    """The rates at the new positions and the final kick, without the checks: ``complete``
+    less its status bits and freeze, the differentiable part of a step's second half
+    (``make_replay``). ``nl`` must be valid for ``mid.x``."""
     nf = scene.n_fluid
     dt = params.dt
     _, kc = _kicks(scene)
@@ -189,10 +186,25 @@ def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_sta
         kw["v"] = new.v.at[:nf].add(kc * dt * new.dvdt[:nf])
         if scene.energy:
             kw["e"] = new.e.at[:nf].add(kc * dt * new.dedt[:nf])
-    new = _set(new, t=state.t + dt, step=state.step + 1, **kw)
+    return _set(new, t=mid.t + dt, step=mid.step + 1, **kw)
+
+
+def _frozen(failed, state: State, new: State) -> State:
+    """``state`` where the step ``failed``, else ``new`` (every leaf)."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), state, new)
+
+
+def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_start=None):
+    """Second half of a step: rates at the new positions, final kick, checks.
+
+    ``nl`` must already be valid for ``mid.x``. A state whose checks fail is
+    frozen at ``state`` (the last good one) with the cause in ``status`` and the
+    step in ``fail_step``.
+    """
+    new = advance(scene, mid, nl, params, rho_start)
     bits = check_status(scene, new, params, nl.status) | (new.status & ~state.status)
     failed = (state.status != 0) | (bits != 0)
-    out = jax.tree_util.tree_map(lambda a, b: jnp.where(failed, a, b), state, new)
+    out = _frozen(failed, state, new)
     fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step + 1, state.fail_step)
     return _set(out, status=state.status | bits, fail_step=fail_step)
 
@@ -220,6 +232,31 @@ def make_step(scene: Scene):
     # program: op-by-op vmap of this step segfaults in jaxlib 0.10.2 on CPU.
     # Inside simulate's scan the nested jit is inlined.
     return jax.jit(step)
+
+
+def make_replay(scene: Scene):
+    """``replay((state, nl), params, nl_next, status_next) -> (state, nl_next)``: a step
+    replayed in a reverse pass that already knows its outcome, for ``jax.vjp``.
+
+    ``nl_next`` is the list the step had built or kept (valid for the new positions) and
+    ``status_next`` its output status. The floating leaves of the result are those of
+    ``step``'s (the same ``drift`` and ``advance``, frozen where ``status_next`` is set,
+    which is ``complete``'s ``failed``); its status is ``status_next`` and its
+    ``fail_step`` the input's. What it leaves out has no derivative: the Verlet-list update
+    (a rebuild costs 2.5-4 force evaluations; the reverse pass holds the list already), the
+    checks and the status bits. Not for ``Scene.sort_by_cell`` (a rebuild reorders rows).
+    """
+    if scene.sort_by_cell:
+        raise ValueError("make_replay: scene.sort_by_cell must be False (a rebuild reorders "
+                         "the rows the reverse pass would replay), got True")
+
+    def replay(carry, params: Params, nl_next, status_next):
+        state, _ = carry
+        mid, rho_half = drift(scene, state, params)
+        out = _frozen(status_next != 0, state, advance(scene, mid, nl_next, params, rho_half))
+        return _set(out, status=status_next, fail_step=state.fail_step), nl_next
+
+    return replay
 
 
 def _set(state: State, **kw) -> State:
