@@ -13,7 +13,7 @@ from sph_jax.analysis.gradients import checked, direction, taylor_test
 from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_min
 from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
-from sph_jax.engine.rollouts import carry_storage, initialise
+from sph_jax.engine.rollouts import ADJOINT_LIST_BYTES, carry_storage, initialise
 from sph_jax.engine.step import make_replay, make_step
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
@@ -68,9 +68,10 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
     (which stores everything), every leaf, in a rollout whose neighbour list is rebuilt: with
     a skin of 2 % of the default (and the grid's own cut-off, no room for h) the list is
     rebuilt 9 times in 30 steps and its pairs change 3 times, inside ``"nested"``'s chunks
-    and across them. ``"adjoint"`` stores each step's carry without its neighbour indices
-    and rebuilds the list in the reverse pass where the forward pass had: walking back from
-    the end, every step gets the very list it had going forward."""
+    and across them. ``"adjoint"`` stores each step's carry without its neighbour indices,
+    keeps the lists it built in a ring and reads them back, or rebuilds those the ring no
+    longer holds: walking back from the end, every step gets the very list it had going
+    forward, whatever the ring holds."""
     _, state, params, ref = problem  # the fixture's start and parameters (alpha, beta on)
     scene = cavity.setup(re=100.0, nx=10, artificial_viscosity=True)[0]  # its own cut-off
     small = nbl.allocate(scene.replace(skin=0.02 * scene.skin), np.asarray(state.x))
@@ -81,12 +82,26 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
         carry = step(carry, params)
     assert int(carry[0].status) == 0 and int(carry[1].n_builds) >= 5
     assert not np.array_equal(np.asarray(carry[1].idx), np.asarray(carries[0][1].idx))
-    storage = carry_storage(small)
-    load = jax.jit(lambda stored, cache: storage.load(stored, cache))
-    cache = storage.start(carry)
-    for c in reversed(carries):
-        (_, nl), cache = load(storage.store(c), cache)
-        np.testing.assert_array_equal(np.asarray(nl.idx), np.asarray(c[1].idx))
+    one_list = small.n * small.neighbour_capacity * 2  # int16 indices
+    for ring, list_bytes in ((0, 0), (3, 3 * one_list), (31, ADJOINT_LIST_BYTES)):
+        # the lists kept by the forward pass: none (every one rebuilt), the last 3 (the
+        # earlier ones rebuilt), or all
+        storage = carry_storage(small, 30, list_bytes=list_bytes)
+        kept = storage.kept(carries[0])
+        assert (kept is None) if ring == 0 else kept.shape[0] == ring
+        for c in carries:
+            kept = storage.keep(kept, c)
+        load = jax.jit(storage.load)
+        cache = storage.start(carry, kept)
+        for c in reversed(carries):
+            (_, nl), cache = load(storage.store(c), cache, kept)
+            np.testing.assert_array_equal(np.asarray(nl.idx), np.asarray(c[1].idx))
+        if ring:  # and they are read from the ring: an emptied ring gives wrong lists
+            cache, wrong = storage.start(carry, kept), 0
+            for c in reversed(carries):
+                (_, nl), cache = load(storage.store(c), cache, jnp.zeros_like(kept))
+                wrong += not np.array_equal(np.asarray(nl.idx), np.asarray(c[1].idx))
+            assert wrong >= min(ring - 1, 5), (ring, wrong)  # not the last: the cache has it
 
     def f(p, ck):
         s, _ = sph_jax.simulate(small, state, p, 30, checkpoint=ck)

@@ -32,7 +32,7 @@ from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
            "steps_up_to", "nested_scan_steps", "adjoint_scan_steps", "carry_storage",
-           "CarryStorage", "FULL_CARRY", "CHECKPOINTS"]
+           "CarryStorage", "FULL_CARRY", "CHECKPOINTS", "ADJOINT_LIST_BYTES"]
 
 
 def initialise(scene: Scene, state: State, params: Params):
@@ -88,10 +88,12 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
         ~sqrt(n_steps) checkpointed chunks (stores ~2 sqrt(n_steps) carries,
         about one more forward pass of work); ``"adjoint"``: ``adjoint_scan_steps``, the
         reverse pass written out, storing each step's carry without its neighbour
-        indices (``carry_storage``): the work of ``"step"`` in about the memory of
-        ``"nested"`` (2000 steps at nx = 30: 1.3 GB; ``"step"`` 2.3 GB), reverse mode
-        only. Forward mode (``jax.jvp``) needs none of them. Frames (``save_every``) use
-        the per-step choice only (``"adjoint"`` is then ``"step"``).
+        indices and the lists it built in a ring (``carry_storage``), each step replayed
+        without its list update and checks: the work of ``"step"`` less what has no
+        derivative (0.84x the time of the reverse pass before the replay, 2026-12-23) in
+        about the memory of ``"nested"`` (2000 steps at nx = 30: 1.4 GB; ``"step"``
+        2.3 GB), reverse mode only. Forward mode (``jax.jvp``) needs none of them. Frames
+        (``save_every``) use the per-step choice only (``"adjoint"`` is then ``"step"``).
       fresh: re-evaluate densities and rates at the start (needed when ``state``
         was made by hand or ``params`` changed); keep True unless continuing.
 
@@ -119,7 +121,8 @@ def _simulate(scene, state, params, n_steps, *, save_every, save_fn, checkpoint,
         carry = (state, nbl.build(scene, state.x))
 
     if adjoint:
-        (final, _), _ = adjoint_scan_steps(step, carry, params, n_steps, carry_storage(scene))
+        (final, _), _ = adjoint_scan_steps(step, carry, params, n_steps,
+                                           carry_storage(scene, n_steps))
         return final, None
     if checkpoint == "nested" and save_every is None:
         (final, _), _ = nested_scan_steps(lambda c: step(c, params), carry, n_steps)
@@ -197,48 +200,87 @@ class CarryStorage(NamedTuple):
     load: Callable
     start: Callable
     replay: Callable | None = None
+    keep: Callable | None = None  # keep(kept, carry) -> kept: a buffer the forward pass fills
+    kept: Callable | None = None  # kept(carry) -> the empty buffer; start and load get it last
 
 
-FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache: (s, cache),
-                          start=lambda final: None)
+FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache, kept=None: (s, cache),
+                          start=lambda final, kept=None: None)
+
+# The bytes of neighbour lists the adjoint keeps from its forward pass (``carry_storage``):
+# 2**26 holds 264 of the 275 lists of 2000 steps at nx = 30 (1444 x 88 int16 slots each),
+# a quarter of what the 2000 stored states take (254 MB)
+ADJOINT_LIST_BYTES = 2**26
 
 
-def carry_storage(scene: Scene) -> CarryStorage:
-    """``CarryStorage`` of a ``(State, NeighbourList)`` carry without its neighbour indices,
-    most of a stored carry (K = 65 slots against ~20 state values per particle in the cavity).
+def carry_storage(scene: Scene, n_steps: int | None = None, *,
+                  list_bytes: int = ADJOINT_LIST_BYTES) -> CarryStorage:
+    """``CarryStorage`` of a ``(State, NeighbourList)`` carry without its neighbour indices
+    in each step's record (K = 65 to 91 slots against ~20 state values per particle in the
+    cavity).
 
-    A Verlet list is ``neighbours.build`` of its own ``x_ref``, so the reverse pass carries
-    the list it is at and rebuilds it from the stored ``x_ref`` where the stored ``n_builds``
-    says the forward pass had rebuilt: as often as forward. A rebuilt list is the same list
-    (the same function of the same positions), up to a pair at the cut-off, which the
-    Verlet skin keeps beyond the kernel's support. Its cache is the next step's list and
-    status, with which each step is replayed (``step.make_replay``: no list update, no
-    checks) rather than differentiated whole: the rebuild inside the step would otherwise
-    run a second time. Scenes that reorder their rows at a build (``Scene.sort_by_cell``)
-    store the whole carry.
+    The forward pass keeps the lists it built in a ring of ``list_bytes`` (int16 indices
+    where N < 2**15; lists for at most ``n_steps + 1`` builds): the reverse pass reads a
+    list back where the ring still holds it and otherwise rebuilds it from the stored
+    ``x_ref``, as ``neighbours.build`` of its own ``x_ref`` is what a Verlet list is (the
+    same function of the same positions: the same list up to a pair at the cut-off, which
+    the Verlet skin keeps beyond the kernel's support). A build costs about two force
+    evaluations (nx = 30), and one step in seven rebuilds. The reverse pass carries the list
+    it is at and the next step's status, with which each step is replayed
+    (``step.make_replay``: no list update, no checks) rather than differentiated whole: the
+    rebuild inside the step would otherwise run again. Scenes that reorder their rows at a
+    build (``Scene.sort_by_cell``) store the whole carry.
     """
     if scene.sort_by_cell:
         return FULL_CARRY
     replay_step = make_replay(scene)
+    k = scene.neighbour_capacity
+    dtype = jnp.int16 if scene.n < 2**15 - 1 else jnp.int32
+    ring = max(0, list_bytes // (scene.n * k * np.dtype(dtype).itemsize))
+    if n_steps is not None:
+        ring = min(ring, n_steps + 1)
 
     def store(c):
         state, nl = c
         return state, (nl.x_ref, nl.status, nl.n_builds)
 
-    def load(stored, cache):
-        nl, _ = cache
+    def kept(c):
+        return jnp.zeros((ring, scene.n, k), dtype) if ring else None
+
+    def keep(lists, c):
+        if not ring:
+            return lists
+        nl = c[1]
+        return jax.lax.dynamic_update_index_in_dim(lists, nl.idx.astype(dtype),
+                                                   nl.n_builds % ring, 0)
+
+    def start(final, lists=None):
+        return final[1], final[0].status, final[1].n_builds
+
+    def load(stored, cache, lists=None):
+        nl, _, last = cache
         state, (x_ref, status, n_builds) = stored
-        idx = jax.lax.cond(n_builds != nl.n_builds, lambda: nbl.build(scene, x_ref).idx,
-                           lambda: nl.idx)
+
+        def rebuilt():
+            if not ring:
+                return nbl.build(scene, x_ref).idx
+            # list n_builds is in the ring unless a later list took its slot
+            return jax.lax.cond(
+                n_builds > last - ring,
+                lambda: jax.lax.dynamic_index_in_dim(lists, n_builds % ring, 0,
+                                                     keepdims=False).astype(jnp.int32),
+                lambda: nbl.build(scene, x_ref).idx)
+
+        idx = jax.lax.cond(n_builds != nl.n_builds, rebuilt, lambda: nl.idx)
         nl = nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
-        return (state, nl), (nl, state.status)
+        return (state, nl), (nl, state.status, last)
 
     def replay(c, params, cache):
-        nl_next, status_next = cache
+        nl_next, status_next, _ = cache
         return replay_step(c, params, nl_next, status_next)
 
-    return CarryStorage(store=store, load=load, start=lambda final: (final[1], final[0].status),
-                        replay=replay)
+    return CarryStorage(store=store, load=load, start=start, replay=replay, keep=keep,
+                        kept=kept)
 
 
 def _inexact(x) -> bool:
@@ -278,18 +320,27 @@ def adjoint_scan_steps(step, carry, params, n_steps: int, storage=FULL_CARRY):
 
 
 def _adjoint_fwd(step, carry, params, n_steps, storage):
-    final, stored = jax.lax.scan(lambda c, _: (step(c, params), storage.store(c)), carry, None,
-                                 length=n_steps)
-    return (final, None), (stored, params, final)
+    if storage.keep is None:
+        final, stored = jax.lax.scan(lambda c, _: (step(c, params), storage.store(c)), carry,
+                                     None, length=n_steps)
+        return (final, None), (stored, None, params, final)
+
+    def body(ck, _):
+        c, kept = ck
+        return (step(c, params), storage.keep(kept, c)), storage.store(c)
+
+    (final, kept), stored = jax.lax.scan(body, (carry, storage.kept(carry)), None,
+                                         length=n_steps)
+    return (final, None), (stored, kept, params, final)
 
 
 def _adjoint_bwd(step, n_steps, storage, res, ct):
-    stored, params, final = res
+    stored, kept, params, final = res
     ct_final, _ = ct
 
     def back(acc, s):
         ct_c, ct_p, after = acc
-        c_in, cache = storage.load(s, after)
+        c_in, cache = storage.load(s, after, kept)
         f = step if storage.replay is None else functools.partial(storage.replay, cache=after)
         out, vjp = jax.vjp(f, c_in, params)
         g_c, g_p = vjp(_full_cotangent(ct_c, out))
@@ -297,7 +348,8 @@ def _adjoint_bwd(step, n_steps, storage, res, ct):
 
     zero_p = jax.tree_util.tree_map(jnp.zeros_like, params)
     (ct_c, ct_p, _), _ = jax.lax.scan(
-        back, (_float_part(ct_final, final), zero_p, storage.start(final)), stored, reverse=True)
+        back, (_float_part(ct_final, final), zero_p, storage.start(final, kept)), stored,
+        reverse=True)
     return _full_cotangent(ct_c, final), ct_p
 
 
