@@ -190,8 +190,9 @@ def steps_up_to(step, carry, n, length: int, save_every: int | None = None, save
 
 class CarryStorage(NamedTuple):
     """What ``adjoint_scan_steps`` stores of each step's carry, and how it gets it back:
-    ``store(carry) -> stored``; ``load(stored, cache) -> (carry, cache)``, run from the last
-    step to the first; ``start(final_carry) -> cache``. ``replay``: ``None`` (the reverse
+    ``store(carry) -> stored``; ``load(stored, cache, kept) -> (carry, cache)``, run from the
+    last step to the first; ``start(final_carry, kept) -> cache``; ``kept``: what ``keep``
+    gathered over the forward pass (``None`` without ``keep``). ``replay``: ``None`` (the reverse
     pass differentiates ``step`` itself), or ``replay(carry, params, cache) -> carry``, the
     step as the reverse pass may differentiate it given ``cache`` from the step after: the
     same floating outputs as ``step``, at less cost."""
