@@ -192,8 +192,8 @@ class CarryStorage(NamedTuple):
     """What ``adjoint_scan_steps`` stores of each step's carry, and how it gets it back:
     ``store(carry) -> stored``; ``load(stored, cache, kept) -> (carry, cache)``, run from the
     last step to the first; ``start(final_carry, kept) -> cache``; ``kept``: what ``keep``
-    gathered over the forward pass (``None`` without ``keep``). ``replay``: ``None`` (the reverse
-    pass differentiates ``step`` itself), or ``replay(carry, params, cache) -> carry``, the
+    gathered over the forward pass (by default nothing: ``None``). ``replay``: ``None`` (the
+    reverse pass differentiates ``step`` itself), or ``replay(carry, params, cache) -> carry``, the
     step as the reverse pass may differentiate it given ``cache`` from the step after: the
     same floating outputs as ``step``, at less cost."""
 
@@ -201,12 +201,12 @@ class CarryStorage(NamedTuple):
     load: Callable
     start: Callable
     replay: Callable | None = None
-    keep: Callable | None = None  # keep(kept, carry) -> kept: a buffer the forward pass fills
-    kept: Callable | None = None  # kept(carry) -> the empty buffer; start and load get it last
+    keep: Callable = lambda kept, carry: kept  # -> kept: a buffer the forward pass fills
+    kept: Callable = lambda carry: None  # -> the empty buffer; start and load get it last
 
 
-FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache, kept=None: (s, cache),
-                          start=lambda final, kept=None: None)
+FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache, kept: (s, cache),
+                          start=lambda final, kept: None)
 
 # The bytes of neighbour lists the adjoint keeps from its forward pass (``carry_storage``):
 # 2**26 holds 264 of the 275 lists of 2000 steps at nx = 30 (1444 x 88 int16 slots each),
@@ -246,19 +246,17 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
         return state, (nl.x_ref, nl.status, nl.n_builds)
 
     def kept(c):
-        return jnp.zeros((ring, scene.n, k), dtype) if ring else None
+        return jnp.zeros((ring, scene.n, k), dtype)
 
     def keep(lists, c):
-        if not ring:
-            return lists
         nl = c[1]
         return jax.lax.dynamic_update_index_in_dim(lists, nl.idx.astype(dtype),
                                                    nl.n_builds % ring, 0)
 
-    def start(final, lists=None):
+    def start(final, lists):
         return final[1], final[0].status, final[1].n_builds
 
-    def load(stored, cache, lists=None):
+    def load(stored, cache, lists):
         nl, _, last = cache
         state, (x_ref, status, n_builds) = stored
 
@@ -280,6 +278,8 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
         nl_next, status_next, _ = cache
         return replay_step(c, params, nl_next, status_next)
 
+    if not ring:  # no room for one list: keep nothing, rebuild every list
+        return CarryStorage(store=store, load=load, start=start, replay=replay)
     return CarryStorage(store=store, load=load, start=start, replay=replay, keep=keep,
                         kept=kept)
 
@@ -321,11 +321,6 @@ def adjoint_scan_steps(step, carry, params, n_steps: int, storage=FULL_CARRY):
 
 
 def _adjoint_fwd(step, carry, params, n_steps, storage):
-    if storage.keep is None:
-        final, stored = jax.lax.scan(lambda c, _: (step(c, params), storage.store(c)), carry,
-                                     None, length=n_steps)
-        return (final, None), (stored, None, params, final)
-
     def body(ck, _):
         c, kept = ck
         return (step(c, params), storage.keep(kept, c)), storage.store(c)

@@ -243,7 +243,7 @@ def make_replay(scene: Scene):
     ``step``'s (the same ``drift`` and ``advance``, frozen where ``status_next`` is set,
     which is ``complete``'s ``failed``); its status is ``status_next`` and its
     ``fail_step`` the input's. What it leaves out has no derivative: the Verlet-list update
-    (a rebuild costs 2.5-4 force evaluations; the reverse pass holds the list already), the
+    (a rebuild costs 1.6-1.9 steps at nx = 30; the reverse pass holds the list already), the
     checks and the status bits. Not for ``Scene.sort_by_cell`` (a rebuild reorders rows).
     """
     if scene.sort_by_cell:
