@@ -106,6 +106,38 @@ def test_quadratic_wall_velocity_has_finite_derivatives_with_fluid_on_the_wall_s
     assert abs(v[1, 0] - lin[1, 0]) > 1e-3, (v, lin)
 
 
+def test_mirrored_wall_velocity_has_finite_derivatives_beside_fluid_and_padded_slots():
+    """Morris's mirrored wall velocity is evaluated for every neighbour slot and kept for the
+    wall ones: a fluid neighbour or a padded slot (x_j = 0, on the box corner) has depth 0
+    behind the wall, where sqrt's derivative is infinite; every gradient of the cavity with
+    ``wall_velocity="mirror"`` was NaN. The wall slot's derivative matches central
+    differences of d_j / d_i (Morris, Fox & Zhu 1997 sec. 3.3)."""
+    from sph_jax.physics.boundary import mirror_wall_velocity_pair
+
+    lo, hi, walled = jnp.zeros(2), jnp.ones(2), (True, True)
+    x_i = jnp.asarray([0.5, 0.1])
+    v_i = jnp.asarray([[0.2, 0.0]])
+
+    def v_mirror(x_i, x_j):  # slots: a wall particle 0.05 below y = 0, a fluid one, padding
+        x_j = x_j[None]
+        out = mirror_wall_velocity_pair(x_i - x_j, x_j, v_i, jnp.zeros_like(x_j), lo, hi,
+                                        walled, d_min=0.025)
+        return out[0, :, 0]
+
+    x_j = jnp.asarray([[0.52, -0.05], [0.45, 0.12], [0.0, 0.0]])
+    jac, jac_j = (np.asarray(a) for a in jax.jacobian(v_mirror, argnums=(0, 1))(x_i, x_j))
+    assert np.all(np.isfinite(jac_j)), jac_j  # NaN in the fluid and padded slots' rows
+    # wall slot: v = -0.2 d_j / d_i, d_j = -y_j, d_i = y_i: d/dy_j = 0.2 / d_i = 2
+    assert np.all(jac_j[1:] == 0.0) and abs(jac_j[0, 0, 1] - 2.0) < 1e-12, jac_j
+    # wall slot: -0.2 d_j / d_i with d_j = 0.05, d_i = 0.1: d/dy_i = 0.2 d_j / d_i^2 = 1.0
+    eps = 1e-5
+    fd = (v_mirror(x_i + jnp.asarray([0.0, eps]), x_j)[0]
+          - v_mirror(x_i - jnp.asarray([0.0, eps]), x_j)[0]) / (2 * eps)
+    np.testing.assert_allclose(jac[0, 1], float(fd), rtol=1e-5)
+    np.testing.assert_allclose(jac[0, 1], 1.0, rtol=1e-5)
+    assert np.all(jac[1:] == 0.0)  # fluid and padded slots keep v_j: no mirrored part
+
+
 def test_post_processing_error_of_a_converged_field_is_small():
     """The converged field (finite differences, n = 64) on the nx = 30 particles, analysed
     as a run is: the centreline, centre and psi_min errors of the sampling alone."""

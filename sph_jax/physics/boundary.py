@@ -169,9 +169,13 @@ def wall_surface(x_w, lo, hi, walled):
     n_w = (q_w - x_w) / |q_w - x_w| (diagonal behind a corner), d_w = |q_w - x_w|."""
     q = jnp.where(jnp.asarray(walled), jnp.clip(x_w, lo, hi), x_w)
     delta = q - x_w
-    d_w = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
-    safe = jnp.where(d_w > 0, d_w, 1.0)
-    return delta / safe[..., None], d_w
+    d2 = jnp.sum(delta * delta, axis=-1)
+    # on or inside the box (a fluid neighbour, a padded slot, a particle on the surface)
+    # the depth is 0: sqrt's derivative there is infinite, so take it of 1 instead, else
+    # its zero cotangent times infinity makes every gradient NaN
+    inside = d2 == 0
+    safe = jnp.sqrt(jnp.where(inside, 1.0, d2))
+    return delta / safe[..., None], jnp.where(inside, 0.0, safe)
 
 
 def linear_wall_velocity(w_sum, wv_sum, wd_sum, d_w, v_wall, *, d_min, floor=0.0):
