@@ -13,8 +13,13 @@ from sph_jax.analysis.gradients import checked, direction, taylor_test
 from sph_jax.analysis.observables import centreline_error, ghia_reference, psi_min
 from sph_jax.cases import cavity
 from sph_jax.engine import neighbours as nbl
-from sph_jax.engine.rollouts import ADJOINT_LIST_BYTES, carry_storage, initialise
-from sph_jax.engine.step import make_replay, make_step
+from sph_jax.engine.rollouts import (
+    ADJOINT_LIST_BYTES,
+    adjoint_scan_steps,
+    carry_storage,
+    initialise,
+)
+from sph_jax.engine.step import make_replay, make_step, read_and_changed
 
 NAMES = ("h", "c0", "nu", "alpha", "beta")
 
@@ -68,7 +73,7 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
     (which stores everything), every leaf, in a rollout whose neighbour list is rebuilt: with
     a skin of 2 % of the default (and the grid's own cut-off, no room for h) the list is
     rebuilt 9 times in 30 steps and its pairs change 3 times, inside ``"nested"``'s chunks
-    and across them. ``"adjoint"`` stores each step's carry without its neighbour indices,
+    and across them. ``"adjoint"`` stores of each step's carry the rows the step reads and changes,
     keeps the lists it built in a ring and reads them back, or rebuilds those the ring no
     longer holds: walking back from the end, every step gets the very list it had going
     forward, whatever the ring holds."""
@@ -88,7 +93,7 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
         # earlier ones rebuilt), or all
         storage = carry_storage(small, 30, list_bytes=list_bytes)
         kept = storage.kept(carries[0])
-        assert (kept is None) if ring == 0 else kept.shape[0] == ring
+        assert (kept[1] is None) if ring == 0 else kept[1].shape[0] == ring
         for c in carries:
             kept = storage.keep(kept, c)
         load = jax.jit(storage.load)
@@ -99,7 +104,8 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
         if ring:  # and they are read from the ring: an emptied ring gives wrong lists
             cache, wrong = storage.start(carry, kept), 0
             for c in reversed(carries):
-                (_, nl), cache = load(storage.store(c), cache, jnp.zeros_like(kept))
+                (_, nl), cache = load(storage.store(c), cache,
+                                      (kept[0], jnp.zeros_like(kept[1])))
                 wrong += not np.array_equal(np.asarray(nl.idx), np.asarray(c[1].idx))
             assert wrong >= min(ring - 1, 5), (ring, wrong)  # not the last: the cache has it
 
@@ -147,6 +153,67 @@ def test_replay_is_the_step_in_every_floating_output_at_rebuilds_and_at_a_failur
         np.testing.assert_array_equal(b, c)  # frozen at the input
     with pytest.raises(ValueError, match="sort_by_cell"):
         make_replay(small.replace(sort_by_cell=True))
+
+
+# methods whose steps read different arrays (``step.read_and_changed``)
+RECORD_METHODS = {
+    "modern": dict(re=100.0, nx=8, artificial_viscosity=True),
+    "continuity, delta-SPH, energy, mirror walls, gradient correction": dict(
+        re=100.0, nx=8, density="continuity", density_diffusion="molteni", energy=True,
+        wall_velocity="mirror", gradient_correction=True, transport_velocity=False),
+    "thesis: leap-frog, virtual walls, XSPH, h from the density rate": dict(
+        re=0.5, nx=8, scheme="thesis", density="continuity", smoothing_length="rate",
+        energy=True),
+}
+
+
+@pytest.mark.parametrize("method", list(RECORD_METHODS))
+def test_adjoint_record_holds_every_array_the_step_reads_and_changes(method):
+    """``carry_storage`` records of each step only ``step.read_and_changed``'s rows and takes
+    the rest from the first carry. Every row it does not record is given a stale value in
+    the first carry (finite, far from any it takes), but for what cannot change (masses,
+    kinds, the walls' positions and smoothing lengths: walls are not integrated): the
+    forward run and the adjoint's gradient, every ``Params`` leaf, must still be plain
+    reverse mode's from the clean carry (float64, 1e-10). A step that read a stale row
+    would give another value or gradient."""
+    opts = dict(RECORD_METHODS[method])
+    scene, state, params = cavity.setup(opts.pop("re"), opts.pop("nx"), **opts)
+    scene = scene.replace(h_max=1.1 * scene.h_max)
+    scene = nbl.allocate(scene, np.asarray(state.x))
+    n_steps, step, nf = 12, make_step(scene), scene.n_fluid
+    carry = initialise(scene, state, params)
+    rows = read_and_changed(scene)
+    constant = {"x": nf, "h": nf}  # rows from which on the array cannot change
+    stale, n_stale = {}, 0
+    for name in ("x", "v", "vt", "rho", "p", "dvdt", "dvtdt", "drhodt", "e", "dedt", "h",
+                 "v_xsph"):
+        a0 = np.asarray(getattr(carry[0], name))
+        lo = 0 if name not in rows else rows[name] or a0.shape[0]  # unrecorded from lo on
+        hi = constant.get(name, a0.shape[0])
+        a = a0.copy()
+        a[lo:hi] = a0[lo:hi] + 0.37 * np.max(np.abs(a0)) + 1.0
+        n_stale += max(0, hi - lo)
+        stale[name] = a
+    assert n_stale >= scene.n  # the walls' rows at least
+    bad = (eqx.tree_at(lambda s: tuple(getattr(s, k) for k in stale), carry[0],
+                       tuple(stale.values())), carry[1])
+    ref = ghia_reference(100)
+
+    def loss(p, c, storage):
+        if storage is None:
+            s = jax.lax.scan(lambda c, _: (step(c, p), None), c, None, length=n_steps)[0][0]
+        else:
+            s = adjoint_scan_steps(step, c, p, n_steps, storage)[0][0]
+        return checked(centreline_error(scene, s, p, ref), s)
+
+    storage = carry_storage(scene, n_steps)
+    plain = jax.jit(jax.value_and_grad(lambda p: loss(p, carry, None)))(params)
+    recorded = jax.jit(jax.value_and_grad(lambda p: loss(p, bad, storage)))(params)
+    assert np.isfinite(float(plain[0])) and float(recorded[0]) == float(plain[0])
+    for name in scene.used_params:
+        a, b = np.asarray(getattr(plain[1], name)), np.asarray(getattr(recorded[1], name))
+        assert np.all(np.isfinite(b)), (name, b)
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-14 * np.max(np.abs(a)) + 1e-300)
 
 
 def test_bad_checkpoint_option():

@@ -13,6 +13,7 @@ stops, streaming output) is ``sph_jax.driver``; buffer sizing for a direct
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -27,7 +28,7 @@ from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
 from .core import Params, Scene, State
 from .rates import evaluate_rates
-from .step import make_replay, make_step, param_bits
+from .step import make_replay, make_step, param_bits, read_and_changed
 from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
@@ -87,8 +88,8 @@ def simulate(scene: Scene, state: State, params: Params, n_steps: int, *,
         step's internals); ``"nested"``: additionally a two-level scan of
         ~sqrt(n_steps) checkpointed chunks (stores ~2 sqrt(n_steps) carries,
         about one more forward pass of work); ``"adjoint"``: ``adjoint_scan_steps``, the
-        reverse pass written out, storing each step's carry without its neighbour
-        indices and the lists it built in a ring (``carry_storage``), each step replayed
+        reverse pass written out, storing of each step the rows it reads and changes
+        and the lists it built in a ring (``carry_storage``), each step replayed
         without its list update and checks: the work of ``"step"`` less what has no
         derivative (0.84x the time of the reverse pass before the replay, 2026-12-23) in
         about the memory of ``"nested"`` (2000 steps at nx = 30: 1.4 GB; ``"step"``
@@ -210,15 +211,18 @@ FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache, kept: (s, cac
 
 # The bytes of neighbour lists the adjoint keeps from its forward pass (``carry_storage``):
 # 2**26 holds 264 of the 275 lists of 2000 steps at nx = 30 (1444 x 88 int16 slots each),
-# a quarter of what the 2000 stored states take (254 MB)
+# 0.6x what the 2000 steps' records take (106 MB)
 ADJOINT_LIST_BYTES = 2**26
 
 
 def carry_storage(scene: Scene, n_steps: int | None = None, *,
                   list_bytes: int = ADJOINT_LIST_BYTES) -> CarryStorage:
-    """``CarryStorage`` of a ``(State, NeighbourList)`` carry without its neighbour indices
-    in each step's record (K = 65 to 91 slots against ~20 state values per particle in the
-    cavity).
+    """``CarryStorage`` of a ``(State, NeighbourList)`` carry that records of each step only
+    the rows of the arrays the step reads and changes (``step.read_and_changed``: the
+    fluid's positions, velocities and rates, every density) and its list's ``x_ref``; the
+    rest (wall rows, masses, kinds, the fields of terms the scene has not got, and the
+    neighbour indices: K = 65 to 91 slots a particle) the step keeps or overwrites unread,
+    so the reverse pass takes it from the first carry (53 against 127 kB a step at nx = 30).
 
     The forward pass keeps the lists it built in a ring of ``list_bytes`` (int16 indices
     where N < 2**15; lists for at most ``n_steps + 1`` builds): the reverse pass reads a
@@ -235,6 +239,7 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
     if scene.sort_by_cell:
         return FULL_CARRY
     replay_step = make_replay(scene)
+    rows = read_and_changed(scene)
     k = scene.neighbour_capacity
     dtype = jnp.int16 if scene.n < 2**15 - 1 else jnp.int32
     ring = max(0, list_bytes // (scene.n * k * np.dtype(dtype).itemsize))
@@ -243,22 +248,25 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
 
     def store(c):
         state, nl = c
-        return state, (nl.x_ref, nl.status, nl.n_builds)
+        return _record(state, rows), (nl.x_ref, nl.status, nl.n_builds)
 
-    def kept(c):
-        return jnp.zeros((ring, scene.n, k), dtype)
+    def kept(c):  # the first state, and the ring
+        return c[0], (jnp.zeros((ring, scene.n, k), dtype) if ring else None)
 
-    def keep(lists, c):
+    def keep(kept, c):
+        if not ring:  # no room for one list: every list is rebuilt
+            return kept
         nl = c[1]
-        return jax.lax.dynamic_update_index_in_dim(lists, nl.idx.astype(dtype),
-                                                   nl.n_builds % ring, 0)
+        return kept[0], jax.lax.dynamic_update_index_in_dim(kept[1], nl.idx.astype(dtype),
+                                                            nl.n_builds % ring, 0)
 
-    def start(final, lists):
+    def start(final, kept):
         return final[1], final[0].status, final[1].n_builds
 
-    def load(stored, cache, lists):
+    def load(stored, cache, kept):
         nl, _, last = cache
-        state, (x_ref, status, n_builds) = stored
+        first, lists = kept
+        record, (x_ref, status, n_builds) = stored
 
         def rebuilt():
             if not ring:
@@ -272,16 +280,35 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
 
         idx = jax.lax.cond(n_builds != nl.n_builds, rebuilt, lambda: nl.idx)
         nl = nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
+        state = _restored(record, first)
         return (state, nl), (nl, state.status, last)
 
     def replay(c, params, cache):
         nl_next, status_next, _ = cache
         return replay_step(c, params, nl_next, status_next)
 
-    if not ring:  # no room for one list: keep nothing, rebuild every list
-        return CarryStorage(store=store, load=load, start=start, replay=replay)
     return CarryStorage(store=store, load=load, start=start, replay=replay, keep=keep,
                         kept=kept)
+
+
+def _record(state: State, rows: dict) -> dict:
+    """What ``carry_storage`` records of ``state``: its scalars, and the leading ``rows[name]``
+    rows (``None``: all) of each array named in ``rows``."""
+    out = {}
+    for f in dataclasses.fields(state):
+        a = getattr(state, f.name)
+        if a.ndim == 0 or f.name in rows:
+            out[f.name] = a if a.ndim == 0 or rows[f.name] is None else a[:rows[f.name]]
+    return out
+
+
+def _restored(record: dict, first: State) -> State:
+    """``first`` with the rows ``_record`` recorded put back."""
+    names = tuple(record)
+    new = tuple(part if part.shape == getattr(first, name).shape
+                else jnp.concatenate([part, getattr(first, name)[part.shape[0]:]])
+                for name, part in record.items())
+    return eqx.tree_at(lambda s: tuple(getattr(s, k) for k in names), first, new)
 
 
 def _inexact(x) -> bool:

@@ -46,7 +46,7 @@ from .ranges import traced_violations
 from .rates import evaluate_rates, wall_velocity
 
 __all__ = ["make_step", "make_replay", "drift", "advance", "complete", "evaluate_rates",
-           "stable_dt", "wall_velocity", "check_status", "param_bits"]
+           "stable_dt", "wall_velocity", "check_status", "param_bits", "read_and_changed"]
 
 
 def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
@@ -232,6 +232,35 @@ def make_step(scene: Scene):
     # program: op-by-op vmap of this step segfaults in jaxlib 0.10.2 on CPU.
     # Inside simulate's scan the nested jit is inlined.
     return jax.jit(step)
+
+
+def read_and_changed(scene: Scene) -> dict:
+    """The ``State`` arrays a step reads and changes, each with the rows it changes
+    (``n_fluid``: the fluid's; ``None``: all): what a reverse pass must record of every
+    step (``rollouts.carry_storage``), besides the scalars (t, step, status, fail_step).
+
+    Every other array the step either keeps as it was (masses, kinds, the walls' positions
+    and smoothing lengths: walls are not integrated; the fields of terms the scene has not
+    got) or writes without reading it (pressures; the walls' velocities, prescribed, and
+    their rates, zero; the rates and fields only the terms a scene has not got read).
+    ``drift`` reads v, dv/dt, x and the terms' fields below; ``evaluate_rates`` the
+    positions, the densities of the step before (gradient correction, normalised density,
+    the thesis's virtual walls: all rows), masses, kinds and h.
+    ``tests/test_gradients.py`` checks this for each method by poisoning the rest.
+    """
+    nf = scene.n_fluid
+    rows = {"x": nf, "v": nf, "dvdt": nf, "rho": None}
+    if scene.transport_velocity:
+        rows.update(vt=nf, dvtdt=nf)
+    if scene.density == "continuity" or scene.smoothing_length == "rate":
+        rows["drhodt"] = nf
+    if scene.energy:
+        rows.update(e=nf, dedt=nf)
+    if scene.smoothing_length != "constant":
+        rows["h"] = nf
+    if scene.xsph:
+        rows["v_xsph"] = nf
+    return rows
 
 
 def make_replay(scene: Scene):
