@@ -203,7 +203,8 @@ class CarryStorage(NamedTuple):
     start: Callable
     replay: Callable | None = None
     keep: Callable = lambda kept, carry: kept  # -> kept: a buffer the forward pass fills
-    kept: Callable = lambda carry: None  # -> the empty buffer; start and load get it last
+    kept: Callable = lambda carry: None  # first carry -> what keep starts from; start and
+    #   load get what it ends with (carry_storage's: the first state and the lists' ring)
 
 
 FULL_CARRY = CarryStorage(store=lambda c: c, load=lambda s, cache, kept: (s, cache),
