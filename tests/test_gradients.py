@@ -160,14 +160,17 @@ RECORD_METHODS = {
     "modern": dict(re=100.0, nx=8, artificial_viscosity=True),
     "continuity, delta-SPH, energy, mirror walls, gradient correction": dict(
         re=100.0, nx=8, density="continuity", density_diffusion="molteni", energy=True,
-        wall_velocity="mirror", gradient_correction=True, transport_velocity=False),
+        wall_velocity="mirror", gradient_correction=True, artificial_viscosity=True),
     "thesis: leap-frog, virtual walls, XSPH, h from the density rate": dict(
         re=0.5, nx=8, scheme="thesis", density="continuity", smoothing_length="rate",
         energy=True),
 }
 
 
-@pytest.mark.parametrize("method", list(RECORD_METHODS))
+@pytest.mark.parametrize("method", [
+    # the default's arrays are a subset of the next method's (which has the transport
+    # velocity too): slow only
+    pytest.param(m, marks=pytest.mark.slow) if m == "modern" else m for m in RECORD_METHODS])
 def test_adjoint_record_holds_every_array_the_step_reads_and_changes(method):
     """``carry_storage`` records of each step only ``step.read_and_changed``'s rows and takes
     the rest from the first carry. Every row it does not record is given a stale value in
