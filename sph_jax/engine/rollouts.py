@@ -28,7 +28,7 @@ from ..physics.corrections import smoothing_length_from_density
 from . import neighbours as nbl
 from .core import Params, Scene, State
 from .rates import evaluate_rates
-from .step import make_replay, make_step, param_bits, read_and_changed
+from .step import make_replay, make_step, param_bits, read_and_changed, set_fields
 from .validation import check_rollout
 
 __all__ = ["simulate", "initialise", "initialised", "advance_chunk", "relax", "scan_steps",
@@ -247,19 +247,39 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
     if n_steps is not None:
         ring = min(ring, n_steps + 1)
 
+    if ring:  # the lists the forward pass built, ring slot n_builds % ring
+        def empty():
+            return jnp.zeros((ring, scene.n, k), dtype)
+
+        def write(lists, nl):
+            return jax.lax.dynamic_update_index_in_dim(lists, nl.idx.astype(dtype),
+                                                       nl.n_builds % ring, 0)
+
+        def read(lists, n_builds, last, x_ref):  # in the ring unless a later list took its slot
+            return jax.lax.cond(
+                n_builds > last - ring,
+                lambda: jax.lax.dynamic_index_in_dim(lists, n_builds % ring, 0,
+                                                     keepdims=False).astype(jnp.int32),
+                lambda: nbl.build(scene, x_ref).idx)
+    else:  # no room for one list: every list is rebuilt
+        def empty():
+            return None
+
+        def write(lists, nl):
+            return lists
+
+        def read(lists, n_builds, last, x_ref):
+            return nbl.build(scene, x_ref).idx
+
     def store(c):
         state, nl = c
         return _record(state, rows), (nl.x_ref, nl.status, nl.n_builds)
 
-    def kept(c):  # the first state, and the ring
-        return c[0], (jnp.zeros((ring, scene.n, k), dtype) if ring else None)
+    def kept(c):  # the first state, and the lists
+        return c[0], empty()
 
     def keep(kept, c):
-        if not ring:  # no room for one list: every list is rebuilt
-            return kept
-        nl = c[1]
-        return kept[0], jax.lax.dynamic_update_index_in_dim(kept[1], nl.idx.astype(dtype),
-                                                            nl.n_builds % ring, 0)
+        return kept[0], write(kept[1], c[1])
 
     def start(final, kept):
         return final[1], final[0].status, final[1].n_builds
@@ -268,18 +288,8 @@ def carry_storage(scene: Scene, n_steps: int | None = None, *,
         nl, _, last = cache
         first, lists = kept
         record, (x_ref, status, n_builds) = stored
-
-        def rebuilt():
-            if not ring:
-                return nbl.build(scene, x_ref).idx
-            # list n_builds is in the ring unless a later list took its slot
-            return jax.lax.cond(
-                n_builds > last - ring,
-                lambda: jax.lax.dynamic_index_in_dim(lists, n_builds % ring, 0,
-                                                     keepdims=False).astype(jnp.int32),
-                lambda: nbl.build(scene, x_ref).idx)
-
-        idx = jax.lax.cond(n_builds != nl.n_builds, rebuilt, lambda: nl.idx)
+        idx = jax.lax.cond(n_builds != nl.n_builds,
+                           lambda: read(lists, n_builds, last, x_ref), lambda: nl.idx)
         nl = nbl.NeighbourList(idx=idx, x_ref=x_ref, status=status, n_builds=n_builds)
         state = _restored(record, first)
         return (state, nl), (nl, state.status, last)
@@ -305,11 +315,10 @@ def _record(state: State, rows: dict) -> dict:
 
 def _restored(record: dict, first: State) -> State:
     """``first`` with the rows ``_record`` recorded put back."""
-    names = tuple(record)
-    new = tuple(part if part.shape == getattr(first, name).shape
-                else jnp.concatenate([part, getattr(first, name)[part.shape[0]:]])
-                for name, part in record.items())
-    return eqx.tree_at(lambda s: tuple(getattr(s, k) for k in names), first, new)
+    return set_fields(first, **{
+        name: part if part.shape == getattr(first, name).shape
+        else jnp.concatenate([part, getattr(first, name)[part.shape[0]:]])
+        for name, part in record.items()})
 
 
 def _inexact(x) -> bool:

@@ -46,7 +46,8 @@ from .ranges import traced_violations
 from .rates import evaluate_rates, wall_velocity
 
 __all__ = ["make_step", "make_replay", "drift", "advance", "complete", "evaluate_rates",
-           "stable_dt", "wall_velocity", "check_status", "param_bits", "read_and_changed"]
+           "stable_dt", "wall_velocity", "check_status", "param_bits", "read_and_changed",
+           "set_fields"]
 
 
 def stable_dt(scene: Scene, params: Params, u_max: float, *, cfl: float = 1.0,
@@ -162,7 +163,7 @@ def drift(scene: Scene, state: State, params: Params):
     elif scene.smoothing_length == "rate":  # thesis 5.2
         dh = smoothing_length_rate(state.h[:nf], state.rho[:nf], state.drhodt[:nf], dim)
         kw["h"] = state.h.at[:nf].add(dt * dh)
-    mid = _set(state, x=jnp.concatenate([x_f, state.x[nf:]]), v=state.v.at[:nf].set(v_new),
+    mid = set_fields(state, x=jnp.concatenate([x_f, state.x[nf:]]), v=state.v.at[:nf].set(v_new),
                vt=state.vt.at[:nf].set(vt_new), **kw)
     return mid, rho_start
 
@@ -186,7 +187,7 @@ def advance(scene: Scene, mid: State, nl, params: Params, rho_start=None) -> Sta
         kw["v"] = new.v.at[:nf].add(kc * dt * new.dvdt[:nf])
         if scene.energy:
             kw["e"] = new.e.at[:nf].add(kc * dt * new.dedt[:nf])
-    return _set(new, t=mid.t + dt, step=mid.step + 1, **kw)
+    return set_fields(new, t=mid.t + dt, step=mid.step + 1, **kw)
 
 
 def _frozen(failed, state: State, new: State) -> State:
@@ -206,7 +207,7 @@ def complete(scene: Scene, state: State, mid: State, nl, params: Params, rho_sta
     failed = (state.status != 0) | (bits != 0)
     out = _frozen(failed, state, new)
     fail_step = jnp.where((state.fail_step < 0) & (bits != 0), state.step + 1, state.fail_step)
-    return _set(out, status=state.status | bits, fail_step=fail_step)
+    return set_fields(out, status=state.status | bits, fail_step=fail_step)
 
 
 def make_step(scene: Scene):
@@ -246,7 +247,7 @@ def read_and_changed(scene: Scene) -> dict:
     ``drift`` reads v, dv/dt, x and the terms' fields below; ``evaluate_rates`` the
     positions, the densities of the step before (gradient correction, normalised density,
     the thesis's virtual walls: all rows), masses, kinds and h.
-    ``tests/test_gradients.py`` checks this for each method by poisoning the rest.
+    ``tests/test_gradients.py`` checks this for three methods, the rest given stale values.
     """
     nf = scene.n_fluid
     rows = {"x": nf, "v": nf, "dvdt": nf, "rho": None}
@@ -283,12 +284,13 @@ def make_replay(scene: Scene):
         state, _ = carry
         mid, rho_half = drift(scene, state, params)
         out = _frozen(status_next != 0, state, advance(scene, mid, nl_next, params, rho_half))
-        return _set(out, status=status_next, fail_step=state.fail_step), nl_next
+        return set_fields(out, status=status_next, fail_step=state.fail_step), nl_next
 
     return replay
 
 
-def _set(state: State, **kw) -> State:
+def set_fields(state: State, **kw) -> State:
+    """``state`` with the named fields replaced (``eqx.tree_at``)."""
     names = tuple(kw)
     return eqx.tree_at(lambda s: tuple(getattr(s, k) for k in names), state,
                        tuple(kw[k] for k in names))
