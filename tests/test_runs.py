@@ -162,3 +162,39 @@ def test_ctrl_c_in_the_last_chunk_keeps_a_finished_run_finished():
             sink=LastChunkCtrlC())
     assert not r.interrupted and not r.failed and r.n_steps == 20, r.message
     assert r.message == "completed"
+
+
+@pytest.mark.parametrize("presses", [1, 2])
+def test_ctrl_c_in_the_analysis_keeps_the_run(tmp_path, monkeypatch, presses):
+    """Ctrl-C after the run ended, while the job analyses it: once, the analysis and its
+    files finish (exit 0, a complete summary); twice, the job stops at once with exit 130,
+    the final state and energies written and the summary "interrupted". A KeyboardInterrupt
+    there used to leave the summary "running" and no final state (and the process, raised
+    inside XLA, segfaulted)."""
+    import threading
+
+    from sph_jax.jobs.cavity import CavityJob
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("SIGINT handlers are only installed in the main thread")
+    analyse = CavityJob.analyse
+
+    def pressed(self, *args):
+        for _ in range(presses):
+            os.kill(os.getpid(), signal.SIGINT)  # the handler runs before os.kill returns
+        return analyse(self, *args)
+
+    monkeypatch.setattr(CavityJob, "analyse", pressed)
+    out = tmp_path / "run"
+    rc = main(["cavity", "--nx", "8", "--t-end", "0.5", "--t-min", "0.5", "--out", str(out),
+               "--no-progress"])
+    s = _summary(out)
+    z = np.load(out / "final_state.npz")
+    assert int(z["step"]) == s["n_steps"] > 0 and (out / "energy.csv").exists()
+    if presses == 1:
+        assert rc == 0 and s["status"] == "completed" and not s["partial"], s
+        assert "errors" in s and (out / "centrelines.csv").exists()
+    else:
+        assert rc == 130 and s["status"] == "interrupted" and s["partial"], s
+        assert "in the analysis" in s["message"] and "errors" not in s
+        assert not (out / "centrelines.csv").exists()

@@ -6,9 +6,9 @@ or at steady state, and hand frames and energies to a sink as they come
 (``output.RunDirectory`` streams them to disk).
 """
 
-from .loop import RunInterrupted
+from .loop import CtrlC, RunInterrupted
 from .output import ChunkReport, MemberSinks, NullSink, RunDirectory, read_frames
 from .runs import RunResult, SimulationError, SweepResult, run, run_sweep
 
 __all__ = ["run", "RunResult", "run_sweep", "SweepResult", "SimulationError", "RunInterrupted",
-           "ChunkReport", "NullSink", "MemberSinks", "RunDirectory", "read_frames"]
+           "CtrlC", "ChunkReport", "NullSink", "MemberSinks", "RunDirectory", "read_frames"]

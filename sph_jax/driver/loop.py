@@ -20,7 +20,7 @@ thin wrappers that say how a chunk is advanced. Per chunk it
 
 Ctrl-C ends the loop: the sink is told, and ``RunInterrupted`` (a ``KeyboardInterrupt``)
 is raised with the partial result attached. In the main thread the first Ctrl-C is caught
-by ``_CtrlC`` and the loop stops at the end of the chunk it is in; a second one interrupts at
+by ``CtrlC`` and the loop stops at the end of the chunk it is in; a second one interrupts at
 once. A ``KeyboardInterrupt`` raised at a random point was unreliable: one that arrived
 while XLA was compiling (the first chunk, minutes at nx = 80) landed in a garbage-collector
 callback, was printed as "Exception ignored" and dropped, and the run went on to its end.
@@ -43,7 +43,7 @@ from ..engine.capacity import grow_buffers
 from ..engine.core import OVERFLOW, describe_status
 from .output import ChunkReport, NullSink
 
-__all__ = ["drive", "Members", "Outcome", "RunInterrupted"]
+__all__ = ["drive", "Members", "Outcome", "RunInterrupted", "CtrlC"]
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -54,21 +54,22 @@ class RunInterrupted(KeyboardInterrupt):
         self.result = result
 
 
-class _CtrlC:
-    """Context: the first SIGINT sets ``requested`` (the loop stops after its chunk), the
-    second raises ``KeyboardInterrupt``; the previous handler is restored on exit. Outside
-    the main thread (where Python cannot install handlers) it does nothing."""
+class CtrlC:
+    """Context: the first SIGINT sets ``requested`` and prints ``notice`` (the loop stops
+    after its chunk), the second raises ``KeyboardInterrupt``; the previous handler is
+    restored on exit. Outside the main thread (where Python cannot install handlers) it does
+    nothing."""
 
-    def __init__(self):
+    def __init__(self, notice="stopping at the end of this chunk (Ctrl-C again to stop now)"):
         self.requested = False
+        self.notice = notice
         self._old = None
 
     def _handler(self, signum, frame):
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        print("Ctrl-C: stopping at the end of this chunk (Ctrl-C again to stop now)",
-              file=sys.stderr, flush=True)
+        print(f"Ctrl-C: {self.notice}", file=sys.stderr, flush=True)
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -209,7 +210,7 @@ def drive(scene, states, advance: Callable, members: Members, *, chunk_steps: in
                        compile_s=compile_s, run_s=run_s, timed_steps=timed,
                        n_reallocations=n_realloc, interrupted=interrupted)
 
-    with _CtrlC() as ctrl_c:
+    with CtrlC() as ctrl_c:
         try:
             while True:
                 active = _running(tracks, members, b)

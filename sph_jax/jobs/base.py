@@ -34,7 +34,7 @@ import jax
 import numpy as np
 
 from ..analysis import io, plotting
-from ..driver import RunDirectory, RunInterrupted, run
+from ..driver import CtrlC, RunDirectory, RunInterrupted, run
 from ..driver.steady import SteadyTest
 from ..engine.core import Params, Scene
 
@@ -329,13 +329,33 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
                "dtype": str(np.asarray(result.state.x).dtype)}
     analysis = None
     if status in ("steady", "completed"):
-        analysis = p.job.analyse(result, p.scene, p.params, p.plan)
-        summary.update(analysis.get("summary", {}))
+        # The run is over: a first Ctrl-C lets the analysis and its files finish (a
+        # KeyboardInterrupt raised inside XLA left the summary "running", the final state
+        # unwritten, and the process segfaulted); a second stops now, keeping the run's files.
+        of_the_run = dict(summary)
+        try:
+            with CtrlC("the run has ended: finishing its analysis and files (Ctrl-C again "
+                       "to stop now and keep the run's state and energies without them)"):
+                analysis = p.job.analyse(result, p.scene, p.params, p.plan)
+                summary.update(analysis.get("summary", {}))
+                _write(p, result, analysis, summary)
+            return summary, analysis
+        except KeyboardInterrupt:
+            summary = {**of_the_run, "status": "interrupted", "partial": True,
+                       "message": f"{result.message}; interrupted (Ctrl-C) in the analysis: "
+                                  "the run's state and energies are kept, not its analysis"}
+            _write(p, result, None, summary)
+            raise RunInterrupted(summary["message"], result) from None
+    _write(p, result, analysis, summary)
+    return summary, analysis
+
+
+def _write(p: Prepared, result, analysis, summary: dict) -> None:
+    """The job's files and the summary (with its wall time) into the run's directory."""
     summary["wall_s"] = time.perf_counter() - p.t_start
     if p.directory is not None:
         p.job.write(p.directory, result, analysis, p.scene, p.params, p.plan)
         p.directory.write_summary(summary)
-    return summary, analysis
 
 
 @dataclasses.dataclass
