@@ -331,8 +331,8 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
     if status in ("steady", "completed"):
         # The run is over: a first Ctrl-C lets the analysis and its files finish (a
         # KeyboardInterrupt raised inside XLA left the summary "running", the final state
-        # unwritten, and the process segfaulted); a second stops now, keeping the run's files.
-        of_the_run = dict(summary)
+        # unwritten, and the process segfaulted); a second stops now, and the run is
+        # written as an interrupted one (this function's own path for those).
         try:
             with CtrlC("the run has ended: finishing its analysis and files (Ctrl-C again "
                        "to stop now and keep the run's state and energies without them)"):
@@ -341,11 +341,10 @@ def finish(p: Prepared, result, *, interrupted: bool = False) -> dict:
                 _write(p, result, analysis, summary)
             return summary, analysis
         except KeyboardInterrupt:
-            summary = {**of_the_run, "status": "interrupted", "partial": True,
-                       "message": f"{result.message}; interrupted (Ctrl-C) in the analysis: "
-                                  "the run's state and energies are kept, not its analysis"}
-            _write(p, result, None, summary)
-            raise RunInterrupted(summary["message"], result) from None
+            message = (f"{result.message}; interrupted (Ctrl-C) in the analysis: the run's "
+                       "state and energies are kept, not its analysis")
+            finish(p, dataclasses.replace(result, message=message), interrupted=True)
+            raise RunInterrupted(message, result) from None
     _write(p, result, analysis, summary)
     return summary, analysis
 
