@@ -271,6 +271,9 @@ def _accuracy(a) -> int:
             print(f"{run}: Re {f['re']:g}, effective Re {f['re_eff']:.1f} (excess viscosity "
                   f"{f['nu_num']:.3g} U L); residual at Re {f['re_nearest']:.4g}: u RMS "
                   f"{f['u_rms']:.4f}, v RMS {f['v_rms']:.4f}")
+    elif a.study == "walls":
+        cases = [_case(c) for c in a.cases or ("100:50", "1000:100")]
+        print(accuracy.wall_consistency_table(cases, a.wall_velocities, n_fd=a.n_fd), end="")
     else:
         from .analysis import converged
 
@@ -350,15 +353,20 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--rewrite", action="store_true",
                    help="re-render report.md and the figures from OUT/report.json, no runs")
     acc = sub.add_parser("accuracy", help="errors against the converged solution: the error "
-                         "budget, the convergence study, or the reference table itself")
-    acc.add_argument("study", choices=["budget", "convergence", "reference", "effective-re"])
+                         "budget, convergence, the reference table, the walls a priori")
+    acc.add_argument("study", choices=["budget", "convergence", "reference", "effective-re",
+                                       "walls"])
     acc.add_argument("--out", default="accuracy_out")
     acc.add_argument("--variants", nargs="+", default=None,
                      help="budget: names in sph_jax.studies.accuracy.BUDGET (default all)")
     acc.add_argument("--configs", nargs="+", default=None,
                      help="convergence: names in sph_jax.studies.accuracy.CONFIGS")
     acc.add_argument("--cases", nargs="+", default=None, metavar="RE:NX",
-                     help="convergence: cases, e.g. 100:25 100:50 (default accuracy.CASES)")
+                     help="convergence, walls: e.g. 100:25 100:50 (default accuracy.CASES, "
+                          "walls 100:50 1000:100)")
+    acc.add_argument("--wall-velocities", nargs="+", default=["linear", "quadratic"],
+                     help="walls: Scene.wall_velocity values to check a priori")
+    acc.add_argument("--n-fd", type=int, default=256, help="walls: the FD grid's cells per side")
     acc.add_argument("--grids", type=int, nargs=3, default=[128, 256, 512],
                      help="reference: the three finite-difference grids (cells per side)")
     acc.add_argument("--table", default="cavity_converged.csv",

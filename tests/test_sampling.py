@@ -11,7 +11,7 @@ from test_physics import _poiseuille_errors
 
 from sph_jax.analysis.interpolation import mirrored_wall_velocity, sample_velocity
 from sph_jax.cases import cavity, periodic
-from sph_jax.studies.accuracy import sampling_error
+from sph_jax.studies.accuracy import sampling_error, wall_consistency
 
 
 def _with_velocity(state, n, f):
@@ -230,3 +230,31 @@ def test_a_stencil_no_smaller_than_every_particle_sums_over_all_of_them():
     grid, every = _grid_and_all(sc, st, far, pts, walls=False, order=1)
     assert np.all(np.isfinite(grid))
     np.testing.assert_allclose(grid, every, atol=1e-6, rtol=0)
+
+
+def test_viscous_term_at_the_walls_against_a_converged_field():
+    """A priori, the converged Re = 100 field (finite differences, n = 128) on the nx = 40
+    particles: along the middle of every face (0.1 to 0.9 L) the SPH viscous acceleration
+    summed over the wall's band matches nu lap v of the same field with the quadratic wall
+    velocity, and the linear one (the quadratic's fit without its curvature) falls short on
+    every face; beyond the walls' reach the Laplacian is the field's."""
+    quad = wall_consistency(100.0, 40, n_fd=128, wall_velocity="quadratic")
+    lin = wall_consistency(100.0, 40, n_fd=128, wall_velocity="linear")
+    for face in ("lid", "bottom", "left", "right"):
+        q, li = quad["faces"][face]["middle"], lin["faces"][face]["middle"]
+        assert abs(q["sph"] / q["exact"] - 1) < 0.05, (face, q)
+        assert li["sph"] / li["exact"] - 1 < -0.08, (face, li)
+    assert quad["interior"]["rel_rms"] < 0.06 and abs(quad["interior"]["slope"] - 1) < 0.03
+
+
+def test_accuracy_walls_prints_a_row_per_case_and_wall_velocity(capsys):
+    """``sph-jax accuracy walls``: one table row per (case, wall velocity), and a bad case
+    is refused with the argument named."""
+    from sph_jax.cli import main
+
+    assert main(["accuracy", "walls", "--cases", "100:20", "--n-fd", "32",
+                 "--wall-velocities", "linear", "quadratic"]) == 0
+    rows = [r for r in capsys.readouterr().out.splitlines() if r.startswith("| 100 | 20 |")]
+    assert [r.split("|")[3].strip() for r in rows] == ["linear", "quadratic"], rows
+    assert main(["accuracy", "walls", "--cases", "100"]) == 2
+    assert "--cases takes RE:NX" in capsys.readouterr().err

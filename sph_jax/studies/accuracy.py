@@ -7,6 +7,8 @@ extrapolated; ``references.converged``) at Ghia's stations, with Ghia's kept bes
   ingredient at a time from the default (``BUDGET``), plus the post-processing's own
   error (``sampling_error``: the converged field put on the particles and analysed as a
   run is). Writes ``budget.json`` and ``budget.md``.
+* ``wall_consistency(re, nx)``: the viscous term at each wall, a priori (the converged field
+  on the particles, the SPH viscous acceleration against nu lap v).
 * ``convergence(out)``: errors, observed order in dx and wall time over resolutions and Re
   for each method configuration (``CONFIGS``); ``convergence.json``, ``convergence.md`` and
   ``error_vs_time.png`` (one line per configuration).
@@ -26,7 +28,8 @@ import time
 
 import numpy as np
 
-__all__ = ["BUDGET", "CONFIGS", "CASES", "budget", "convergence", "sampling_error", "run_one",
+__all__ = ["BUDGET", "CONFIGS", "CASES", "budget", "convergence", "sampling_error",
+           "wall_consistency", "wall_consistency_table", "run_one",
            "ERROR_KEYS", "effective_reynolds", "effective_reynolds_of_run",
            "re_range"]
 
@@ -127,6 +130,88 @@ def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: i
             "vortex_distance": float(np.hypot(a["vortex_centre"][0] - xc,
                                               a["vortex_centre"][1] - yc)),
             "psi_min_rel": float((a["psi_min"] - pm) / abs(pm))}
+
+
+def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: float = 0.1,
+                     solution=None, **options) -> dict:
+    """The viscous term's consistency at the walls, a priori: the finite-difference solution
+    on an ``n_fd`` grid put on the particles of the cavity set-up (as ``sampling_error``), its
+    SPH viscous acceleration (``evaluate_rates`` with nu minus with nu = 0, so that pressure,
+    transport and repulsion cancel) against nu lap v from the same solution's vorticity
+    (lap u = -omega_y, lap v = omega_x).
+
+    Summed (times dx^dim) over the fluid within one kernel support of each face, the face's
+    tangential component: ``faces[name]["middle"]`` for the stretch ``edge`` from its ends,
+    ``"ends"`` for the two corner stretches; each ``{"sph", "exact"}``. Along the middle the
+    two agree when the wall velocity continues the profile consistently; at the lid's
+    corners the stress is singular (its integral grows like log n_fd), so the ends have no
+    converged value and show only where a deficit sits. ``interior``: relative RMS and the
+    least-squares slope sph / exact beyond one support from every wall. ``solution``:
+    ``(psi, omega)`` of ``analysis.converged.solve_cavity`` at ``re`` (default: solved here
+    on ``n_fd``).
+    """
+    import equinox as eqx
+    import scipy.interpolate as si
+
+    from ..analysis import converged as fd
+    from ..cases import cavity
+    from ..engine import neighbours as nbl
+    from ..engine.rates import evaluate_rates
+    from ..physics.kernels import get_kernel
+
+    psi, omega = solution or fd.solve_cavity(n_fd, fd.continuation((re,)))[float(re)]
+    g = np.linspace(0.0, 1.0, psi.shape[0])
+    f_psi = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
+    f_om = si.RectBivariateSpline(g, g, omega, kx=5, ky=5, s=0)
+    scene, state, params = cavity.setup(re=re, nx=nx, **options)
+    nf, dx = scene.n_fluid, 1.0 / nx
+    x = np.asarray(state.x[:nf], np.float64)
+    v = np.stack([f_psi.ev(x[:, 0], x[:, 1], dy=1), -f_psi.ev(x[:, 0], x[:, 1], dx=1)], 1)
+    lap = np.stack([-f_om.ev(x[:, 0], x[:, 1], dy=1), f_om.ev(x[:, 0], x[:, 1], dx=1)], 1)
+    vj = state.v.at[:nf].set(np.asarray(v, np.asarray(state.v).dtype))
+    st = eqx.tree_at(lambda s: (s.v, s.vt), state, (vj, vj))
+    nl = nbl.build(scene, st.x)
+    acc = [np.asarray(evaluate_rates(scene, st, nl, p, st.rho[:nf]).dvdt[:nf], np.float64)
+           for p in (params, eqx.tree_at(lambda p: p.nu, params, params.nu * 0))]
+    sph, exact = acc[0] - acc[1], float(params.nu) * lap
+    reach = get_kernel(scene.kernel).support * float(params.h)
+    faces = {"lid": (1 - x[:, 1], x[:, 0], 0), "bottom": (x[:, 1], x[:, 0], 0),
+             "left": (x[:, 0], x[:, 1], 1), "right": (1 - x[:, 0], x[:, 1], 1)}
+    out = {"re": re, "nx": nx, "n_fd": n_fd, "faces": {}}
+    for name, (depth, along, comp) in faces.items():
+        band = depth < reach
+        mid = band & (along >= edge) & (along <= 1 - edge)
+        out["faces"][name] = {
+            part: {"sph": float(sph[m, comp].sum() * dx**2), "exact": float(exact[m, comp].sum()
+                                                                            * dx**2)}
+            for part, m in (("middle", mid), ("ends", band & ~mid))}
+    deep = np.min(np.stack([x[:, 0], 1 - x[:, 0], x[:, 1], 1 - x[:, 1]]), axis=0) > reach
+    e, a = exact[deep], sph[deep]
+    out["interior"] = {"rel_rms": float(np.sqrt(np.mean((a - e) ** 2) / np.mean(e**2))),
+                       "slope": float(np.sum(a * e) / np.sum(e * e))}
+    return out
+
+
+def wall_consistency_table(cases, wall_velocities=("linear", "quadratic"), *,
+                           n_fd: int = 256) -> str:
+    """``wall_consistency`` for each (re, nx) of ``cases`` and each ``Scene.wall_velocity``, as
+    a markdown table of sph / exact - 1 per face, middle and ends."""
+    faces = ("lid", "bottom", "left", "right")
+    lines = ["| Re | nx | wall velocity | " + " | ".join(f"{f} middle" for f in faces) + " | "
+             + " | ".join(f"{f} ends" for f in faces) + " | interior slope |",
+             "|" + "---|" * 12]
+    from ..analysis import converged as fd
+
+    res = sorted({float(re) for re, _ in cases})
+    solutions = fd.solve_cavity(n_fd, fd.continuation(res))
+    for re, nx in cases:
+        for wv in wall_velocities:
+            r = wall_consistency(re, nx, solution=solutions[float(re)], wall_velocity=wv)
+            rel = [r["faces"][f][p]["sph"] / r["faces"][f][p]["exact"] - 1
+                   for p in ("middle", "ends") for f in faces]
+            lines.append(f"| {re:g} | {nx} | {wv} | " + " | ".join(f"{100 * e:+.1f} %" for e in rel)
+                         + f" | {r['interior']['slope']:.3f} |")
+    return "\n".join(lines) + "\n"
 
 
 def effective_reynolds(s, u, v, res, *, n_fd: int = 128) -> dict:
