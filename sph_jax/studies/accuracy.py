@@ -96,6 +96,27 @@ def _spawn(settings: dict, out: pathlib.Path) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def _converged_on_particles(re, nx, n_fd, solution, options):
+    """``cavity.setup(re, nx, **options)`` with the fluid's velocity (and transport velocity)
+    taken from the converged solution ``(psi, omega)`` (``solution``, or solved on an ``n_fd``
+    grid), u = psi_y, v = -psi_x of its quintic spline. Returns ``(scene, state, params,
+    (psi, omega))``."""
+    import equinox as eqx
+    import scipy.interpolate as si
+
+    from ..analysis import converged as fd
+    from ..cases import cavity
+
+    psi, omega = solution or fd.solve_cavity(n_fd, fd.continuation((re,)))[float(re)]
+    g = np.linspace(0.0, 1.0, psi.shape[0])
+    field = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
+    scene, state, params = cavity.setup(re=re, nx=nx, **options)
+    x = np.asarray(state.x[:scene.n_fluid])
+    v = np.stack([field.ev(x[:, 0], x[:, 1], dy=1), -field.ev(x[:, 0], x[:, 1], dx=1)], 1)
+    vj = state.v.at[:scene.n_fluid].set(np.asarray(v, np.asarray(state.v).dtype))
+    return scene, eqx.tree_at(lambda s: (s.v, s.vt), state, (vj, vj)), params, (psi, omega)
+
+
 def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: int = 2,
                    **options) -> dict:
     """The post-processing's own error: the finite-difference solution on an ``n_fd`` grid,
@@ -103,23 +124,11 @@ def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: i
     and analysed as a run is (``analysis.cavity.analyse_cavity``), against that same field's
     exact centrelines and vortex. Returns RMS / max errors, vortex distance and the psi_min
     bias."""
-    import equinox as eqx
-    import jax.numpy as jnp
-    import scipy.interpolate as si
-
     from ..analysis import converged as fd
     from ..analysis.cavity import analyse_cavity, centrelines
     from ..analysis.references import GHIA_STATIONS_U, GHIA_STATIONS_V
-    from ..cases import cavity
 
-    psi, _ = fd.solve_cavity(n_fd, fd.continuation((re,)))[float(re)]
-    g = np.linspace(0.0, 1.0, n_fd + 1)
-    field = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
-    scene, state, params = cavity.setup(re=re, nx=nx, **options)
-    x = np.asarray(state.x[:scene.n_fluid])
-    v = np.stack([field.ev(x[:, 0], x[:, 1], dy=1), -field.ev(x[:, 0], x[:, 1], dx=1)], 1)
-    state = eqx.tree_at(lambda s: s.v, state,
-                        state.v.at[:scene.n_fluid].set(jnp.asarray(v, state.v.dtype)))
+    scene, state, params, (psi, _) = _converged_on_particles(re, nx, n_fd, None, options)
     ys, xs = np.asarray(GHIA_STATIONS_U), np.asarray(GHIA_STATIONS_V)
     u_s, v_s = centrelines(scene, [state], params, ys, xs, order=order)
     du, dv = u_s - fd.centreline_u(psi, ys), v_s - fd.centreline_v(psi, xs)
@@ -153,23 +162,16 @@ def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: 
     import equinox as eqx
     import scipy.interpolate as si
 
-    from ..analysis import converged as fd
-    from ..cases import cavity
     from ..engine import neighbours as nbl
     from ..engine.rates import evaluate_rates
     from ..physics.kernels import get_kernel
 
-    psi, omega = solution or fd.solve_cavity(n_fd, fd.continuation((re,)))[float(re)]
+    scene, st, params, (psi, omega) = _converged_on_particles(re, nx, n_fd, solution, options)
     g = np.linspace(0.0, 1.0, psi.shape[0])
-    f_psi = si.RectBivariateSpline(g, g, psi, kx=5, ky=5, s=0)
     f_om = si.RectBivariateSpline(g, g, omega, kx=5, ky=5, s=0)
-    scene, state, params = cavity.setup(re=re, nx=nx, **options)
     nf, dx = scene.n_fluid, 1.0 / nx
-    x = np.asarray(state.x[:nf], np.float64)
-    v = np.stack([f_psi.ev(x[:, 0], x[:, 1], dy=1), -f_psi.ev(x[:, 0], x[:, 1], dx=1)], 1)
+    x = np.asarray(st.x[:nf], np.float64)
     lap = np.stack([-f_om.ev(x[:, 0], x[:, 1], dy=1), f_om.ev(x[:, 0], x[:, 1], dx=1)], 1)
-    vj = state.v.at[:nf].set(np.asarray(v, np.asarray(state.v).dtype))
-    st = eqx.tree_at(lambda s: (s.v, s.vt), state, (vj, vj))
     nl = nbl.build(scene, st.x)
     acc = [np.asarray(evaluate_rates(scene, st, nl, p, st.rho[:nf]).dvdt[:nf], np.float64)
            for p in (params, eqx.tree_at(lambda p: p.nu, params, params.nu * 0))]
@@ -177,7 +179,7 @@ def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: 
     reach = get_kernel(scene.kernel).support * float(params.h)
     faces = {"lid": (1 - x[:, 1], x[:, 0], 0), "bottom": (x[:, 1], x[:, 0], 0),
              "left": (x[:, 0], x[:, 1], 1), "right": (1 - x[:, 0], x[:, 1], 1)}
-    out = {"re": re, "nx": nx, "n_fd": n_fd, "faces": {}}
+    out = {"re": re, "nx": nx, "n_fd": psi.shape[0] - 1, "faces": {}}
     for name, (depth, along, comp) in faces.items():
         band = depth < reach
         mid = band & (along >= edge) & (along <= 1 - edge)
@@ -196,12 +198,12 @@ def wall_consistency_table(cases, wall_velocities=("linear", "quadratic"), *,
                            n_fd: int = 256) -> str:
     """``wall_consistency`` for each (re, nx) of ``cases`` and each ``Scene.wall_velocity``, as
     a markdown table of sph / exact - 1 per face, middle and ends."""
+    from ..analysis import converged as fd
+
     faces = ("lid", "bottom", "left", "right")
     lines = ["| Re | nx | wall velocity | " + " | ".join(f"{f} middle" for f in faces) + " | "
              + " | ".join(f"{f} ends" for f in faces) + " | interior slope |",
              "|" + "---|" * 12]
-    from ..analysis import converged as fd
-
     res = sorted({float(re) for re, _ in cases})
     solutions = fd.solve_cavity(n_fd, fd.continuation(res))
     for re, nx in cases:
