@@ -247,6 +247,43 @@ def test_viscous_term_at_the_walls_against_a_converged_field():
     assert quad["interior"]["rel_rms"] < 0.06 and abs(quad["interior"]["slope"] - 1) < 0.03
 
 
+def _interior_laplacian_ratio(**options):
+    """SPH viscous acceleration / (nu lap v) of u = 3y^2 - x^2 + xy, v = x^2 + 2y^2 (lap = 4,
+    6) on the nx = 40 cavity lattice, at particles beyond one support (plus 2 dx) from every
+    wall; the viscous part isolated as the rates with nu minus with nu = 0. ``(M, 2)``."""
+    from sph_jax.engine import neighbours as nbl
+    from sph_jax.engine.rates import evaluate_rates
+
+    sc, st, p = cavity.setup(re=100.0, nx=40, **options)
+    nf = sc.n_fluid
+    st = _with_velocity(st, nf, lambda x, y: np.stack([3 * y**2 - x**2 + x * y,
+                                                       x**2 + 2 * y**2], 1))
+    st = eqx.tree_at(lambda s: s.vt, st, st.v)
+    nl = nbl.build(sc, st.x)
+    acc = [np.asarray(evaluate_rates(sc, st, nl, q, st.rho[:nf]).dvdt[:nf], np.float64)
+           for q in (p, eqx.tree_at(lambda q: q.nu, p, p.nu * 0))]
+    x = np.asarray(st.x[:nf])
+    deep = np.min(np.stack([x[:, 0], 1 - x[:, 0], x[:, 1], 1 - x[:, 1]]), 0) > 2 * p.h + 2 / 40
+    return (acc[0] - acc[1])[deep] / (float(p.nu) * np.array([4.0, 6.0]))
+
+
+def test_morris_viscosity_of_a_quadratic_field_is_exact_but_for_its_regulariser():
+    """The Morris Laplacian (Morris et al. 1997 eq. 8) of a quadratic field is exact but for
+    its regulariser eta^2 / (r^2 + eta^2): at the 2-D cavity's Wendland C4, h = 2 dx, Morris's
+    eta = 0.1 h (the default) leaves the force about 2 % low at every interior particle (a 2 %
+    lower viscosity), eta = 0.1 dx within 1 %, and a tiny eta is exact within the lattice
+    sums' 0.3 %. A regulariser <= 0 is refused."""
+    morris = _interior_laplacian_ratio()
+    assert len(morris) > 500, len(morris)
+    assert np.all(morris < 0.985) and np.all(morris > 0.97), (morris.min(), morris.max())
+    spacing = _interior_laplacian_ratio(viscous_regulariser=0.0025)
+    assert np.all(np.abs(spacing - 1) < 0.01), (spacing.min(), spacing.max())
+    tiny = _interior_laplacian_ratio(viscous_regulariser=1e-6)
+    assert np.all(np.abs(tiny - 1) < 0.003), (tiny.min(), tiny.max())
+    with pytest.raises(ValueError, match="viscous_regulariser"):
+        cavity.setup(re=100.0, nx=8, viscous_regulariser=0.0)
+
+
 def test_accuracy_walls_prints_a_row_per_case_and_wall_velocity(capsys):
     """``sph-jax accuracy walls``: one table row per (case, wall velocity), and a bad case
     is refused with the argument named."""

@@ -234,6 +234,12 @@ class Scene:
         thesis 3.68) of the density and wall interpolations.
       gradient_correction: CSPM / Bonet-Lok gradient correction (thesis 3.70, in
         matrix form) of every kernel gradient seen by fluid particles.
+      viscous_regulariser: eta^2 / h^2 of the Morris viscosity's denominator
+        r^2 + eta^2 (Morris, Fox & Zhu 1997 eq. 8 use 0.01). It only guards r -> 0, where the
+        smooth kernels' r dW/dr / r^2 stays bounded anyway, but it also lowers every pair's
+        term by eta^2 / r^2: with 0.01 at h = 2 dx the interior Laplacian is 2 % low, with
+        0.0025 (eta = 0.1 dx) 0.5 % (the 2-D cavity; docs/validation.md, "Morris's
+        regulariser", for why the cavity keeps 0.01). Must be > 0.
       transport_velocity: Adami, Hu & Adams 2013 transport-velocity formulation.
       transport_stress: the momentum term of the particles' drift v~ - v (with
         ``transport_velocity``): "conservative" (Adami 2013 eq. 8, (1/rho) div(rho v (v~ - v))
@@ -317,6 +323,7 @@ class Scene:
     density_diffusion: str = "none"
     kernel_correction: bool = False
     gradient_correction: bool = False
+    viscous_regulariser: float = 0.01
     transport_velocity: bool = True
     transport_stress: str = "conservative"
     body_force: bool = False
@@ -371,6 +378,9 @@ class Scene:
         if not 0 <= self.coincident_fraction < 1:
             raise ValueError(f"coincident_fraction must be in [0, 1), got "
                              f"coincident_fraction={self.coincident_fraction!r}")
+        if not self.viscous_regulariser > 0:
+            raise ValueError(f"viscous_regulariser must be > 0 (eta^2 / h^2), got "
+                             f"viscous_regulariser={self.viscous_regulariser!r}")
         if self.skin < 0:
             raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
         for name in ("row_block", "build_block"):

@@ -387,7 +387,8 @@ def momentum(scene: Scene, state: State, params: Params, f: _Fluid, w: _Walls, e
         v_jv = v_j
         if nw and scene.wall_model == "adami" and scene.wall_velocity == "mirror":
             v_jv = _mirrored(scene, state, params, pf, v_f, v_j, rows)
-        visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_jv)
+        visc = viscous_morris_pair(pf, f.h, params.nu, rho_f, v_f, m_j, rho_j, v_jv,
+                                   regulariser=scene.viscous_regulariser)
     elif scene.viscosity == "strain_rate":
         eps_j = feats[..., c:c + dim * dim].reshape(feats.shape[:2] + (dim, dim))
         form = "symmetric" if scene.pressure_form == "symmetric" else "monaghan"

@@ -186,19 +186,20 @@ def pressure_symmetric_pair(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
     return -jnp.where(pairs.mask, coef, 0.0)[..., None] * pairs.grad_w
 
 
-def viscous_morris_pair(pairs: Pairs, h, nu, rho_i, v_i, m_j, rho_j, v_j):
+def viscous_morris_pair(pairs: Pairs, h, nu, rho_i, v_i, m_j, rho_j, v_j, *,
+                        regulariser=0.01):
     """Per-pair laminar viscosity, Morris, Fox & Zhu 1997 JCP 136:214 eq. (8):
 
     a_i = sum_j m_j (mu_i + mu_j) / (rho_i rho_j) * (x_ij . grad_i W_ij)
-          / (r_ij^2 + 0.01 h^2) * (v_i - v_j),  mu = rho nu,
+          / (r_ij^2 + eta^2) * (v_i - v_j),  mu = rho nu,  eta^2 = regulariser h^2
 
-    written as nu m_j (1/rho_i + 1/rho_j) (...) for constant nu. Walls enter with
-    the mirrored no-slip velocity (Adami 2012 eq. 23) in ``v_j``.
-    Returns ``(T, K, dim)``.
+    (Morris's eta^2 = 0.01 h^2; ``Scene.viscous_regulariser``), written as
+    nu m_j (1/rho_i + 1/rho_j) (...) for constant nu. Walls enter with the wall velocity
+    of ``Scene.wall_velocity`` in ``v_j``. Returns ``(T, K, dim)``.
     """
     xdw = pairs.r * pairs.dw  # x_ij . grad W = r dW/dr
     coef = nu * m_j * ((1.0 / rho_i)[:, None] + 1.0 / rho_j) * xdw
-    coef = jnp.where(pairs.mask, coef / (pairs.r**2 + 0.01 * h**2), 0.0)
+    coef = jnp.where(pairs.mask, coef / (pairs.r**2 + regulariser * h**2), 0.0)
     return coef[..., None] * (v_i[:, None, :] - v_j)
 
 

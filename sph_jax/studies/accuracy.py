@@ -57,21 +57,28 @@ BUDGET = {
                           {"options": {"pb_factor": 0.5}}),
     "disorder: no transport velocity": ("plain WCSPH, no background-pressure shifting",
                                         {"options": {"transport_velocity": False}}),
-    "transport: advective stress": ("((v~ - v) . grad) v, the drift's ALE term, in place of "
-                                    "Adami's div(rho v (v~ - v)) / rho",
-                                    {"options": {"transport_stress": "advective"}}),
+    "transport: Adami's stress": ("Adami's div(rho v (v~ - v)) / rho in place of the drift's "
+                                  "ALE term ((v~ - v) . grad) v (the default until 2026-12-24)",
+                                  {"options": {"transport_stress": "conservative"}}),
     "transport: no stress": ("the drift without a momentum term",
                              {"options": {"transport_stress": "none"}}),
+    "viscosity: eta = 0.1 dx": ("Morris's regulariser eta = 0.1 dx (eta^2 = 0.0025 h^2) in "
+                                "place of his 0.1 h: the interior Laplacian 0.995 instead of "
+                                "0.98", {"options": {"viscous_regulariser": 0.0025}}),
     "averaging: 1 L/U": ("results from the last 1 L/U instead of 2 W = 20 L/U",
                          {"average_time": 1.0}),
 }
 
-# Method configurations of the convergence study: today's default and the ones before it.
+# Method configurations of the convergence study: today's default and the ones before it
+# (each with the drift term it had then: Adami's stress).
+_THEN = {"transport_stress": "conservative"}
 CONFIGS = {"default": {},
            "quintic, h = 1.2 dx, linear walls (default until 2026-12-22)":
-               {"options": {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear"}},
+               {"options": {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear",
+                            **_THEN}},
            "before (Adami walls, quintic, h = dx)":
-               {"options": {"kernel": "quintic", "wall_velocity": "adami", "h_factor": 1.0}}}
+               {"options": {"kernel": "quintic", "wall_velocity": "adami", "h_factor": 1.0,
+                            **_THEN}}}
 CASES = ((100.0, 25), (100.0, 50), (100.0, 100), (400.0, 50), (400.0, 100), (1000.0, 50),
          (1000.0, 100))
 
