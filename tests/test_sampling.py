@@ -11,7 +11,12 @@ from test_physics import _poiseuille_errors
 
 from sph_jax.analysis.interpolation import mirrored_wall_velocity, sample_velocity
 from sph_jax.cases import cavity, periodic
-from sph_jax.studies.accuracy import sampling_error, wall_consistency
+from sph_jax.studies.accuracy import (
+    distance_to_walls,
+    sampling_error,
+    viscous_acceleration,
+    wall_consistency,
+)
 
 
 def _with_velocity(state, n, f):
@@ -250,21 +255,14 @@ def test_viscous_term_at_the_walls_against_a_converged_field():
 def _interior_laplacian_ratio(**options):
     """SPH viscous acceleration / (nu lap v) of u = 3y^2 - x^2 + xy, v = x^2 + 2y^2 (lap = 4,
     6) on the nx = 40 cavity lattice, at particles beyond one support (plus 2 dx) from every
-    wall; the viscous part isolated as the rates with nu minus with nu = 0. ``(M, 2)``."""
-    from sph_jax.engine import neighbours as nbl
-    from sph_jax.engine.rates import evaluate_rates
-
+    wall (``studies.accuracy.viscous_acceleration``). ``(M, 2)``."""
     sc, st, p = cavity.setup(re=100.0, nx=40, **options)
     nf = sc.n_fluid
     st = _with_velocity(st, nf, lambda x, y: np.stack([3 * y**2 - x**2 + x * y,
                                                        x**2 + 2 * y**2], 1))
     st = eqx.tree_at(lambda s: s.vt, st, st.v)
-    nl = nbl.build(sc, st.x)
-    acc = [np.asarray(evaluate_rates(sc, st, nl, q, st.rho[:nf]).dvdt[:nf], np.float64)
-           for q in (p, eqx.tree_at(lambda q: q.nu, p, p.nu * 0))]
-    x = np.asarray(st.x[:nf])
-    deep = np.min(np.stack([x[:, 0], 1 - x[:, 0], x[:, 1], 1 - x[:, 1]]), 0) > 2 * p.h + 2 / 40
-    return (acc[0] - acc[1])[deep] / (float(p.nu) * np.array([4.0, 6.0]))
+    deep = distance_to_walls(st.x[:nf]) > 2 * p.h + 2 / 40
+    return viscous_acceleration(sc, st, p)[deep] / (float(p.nu) * np.array([4.0, 6.0]))
 
 
 def test_morris_viscosity_of_a_quadratic_field_is_exact_but_for_its_regulariser():

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..physics.kernels import get_kernel
+from ..physics.terms import MORRIS_REGULARISER
 from .ranges import check_params
 
 __all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "ROW_BLOCK_SLOTS",
@@ -323,7 +324,7 @@ class Scene:
     density_diffusion: str = "none"
     kernel_correction: bool = False
     gradient_correction: bool = False
-    viscous_regulariser: float = 0.01
+    viscous_regulariser: float = MORRIS_REGULARISER
     transport_velocity: bool = True
     transport_stress: str = "conservative"
     body_force: bool = False

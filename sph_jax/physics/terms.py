@@ -38,6 +38,7 @@ __all__ = [
     "pressure_monaghan_pair",
     "pressure_symmetric_pair",
     "viscous_morris_pair",
+    "MORRIS_REGULARISER",
     "transport_background_pair",
     "transport_stress_pair",
     "transport_advection_pair",
@@ -186,14 +187,17 @@ def pressure_symmetric_pair(pairs: Pairs, rho_i, p_i, m_j, rho_j, p_j):
     return -jnp.where(pairs.mask, coef, 0.0)[..., None] * pairs.grad_w
 
 
+MORRIS_REGULARISER = 0.01  # eta^2 / h^2, Morris, Fox & Zhu 1997 eq. (8)
+
+
 def viscous_morris_pair(pairs: Pairs, h, nu, rho_i, v_i, m_j, rho_j, v_j, *,
-                        regulariser=0.01):
+                        regulariser=MORRIS_REGULARISER):
     """Per-pair laminar viscosity, Morris, Fox & Zhu 1997 JCP 136:214 eq. (8):
 
     a_i = sum_j m_j (mu_i + mu_j) / (rho_i rho_j) * (x_ij . grad_i W_ij)
           / (r_ij^2 + eta^2) * (v_i - v_j),  mu = rho nu,  eta^2 = regulariser h^2
 
-    (Morris's eta^2 = 0.01 h^2; ``Scene.viscous_regulariser``), written as
+    (Morris's eta^2 = 0.01 h^2, ``MORRIS_REGULARISER``; ``Scene.viscous_regulariser``), written as
     nu m_j (1/rho_i + 1/rho_j) (...) for constant nu. Walls enter with the wall velocity
     of ``Scene.wall_velocity`` in ``v_j``. Returns ``(T, K, dim)``.
     """

@@ -29,7 +29,8 @@ import time
 import numpy as np
 
 __all__ = ["BUDGET", "CONFIGS", "CASES", "budget", "convergence", "sampling_error",
-           "wall_consistency", "wall_consistency_table", "run_one",
+           "wall_consistency", "wall_consistency_table", "viscous_acceleration",
+           "distance_to_walls", "run_one",
            "ERROR_KEYS", "effective_reynolds", "effective_reynolds_of_run",
            "re_range"]
 
@@ -153,6 +154,28 @@ def sampling_error(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, order: i
             "psi_min_rel": float((a["psi_min"] - pm) / abs(pm))}
 
 
+def viscous_acceleration(scene, state, params) -> np.ndarray:
+    """The fluid's viscous acceleration alone, ``(n_fluid, dim)`` float64: ``evaluate_rates``
+    with nu minus with nu = 0, so that pressure, transport and repulsion cancel (a fresh list
+    for ``state.x``)."""
+    import equinox as eqx
+
+    from ..engine import neighbours as nbl
+    from ..engine.rates import evaluate_rates
+
+    nf = scene.n_fluid
+    nl = nbl.build(scene, state.x)
+    acc = [np.asarray(evaluate_rates(scene, state, nl, p, state.rho[:nf]).dvdt[:nf], np.float64)
+           for p in (params, eqx.tree_at(lambda p: p.nu, params, params.nu * 0))]
+    return acc[0] - acc[1]
+
+
+def distance_to_walls(x, length: float = 1.0) -> np.ndarray:
+    """Distance ``(M,)`` of points ``x`` ``(M, 2)`` to the nearest wall of the square cavity."""
+    x = np.asarray(x)
+    return np.min(np.stack([x[:, 0], length - x[:, 0], x[:, 1], length - x[:, 1]]), axis=0)
+
+
 def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: float = 0.1,
                      solution=None, **options) -> dict:
     """The viscous term's consistency at the walls, a priori: the finite-difference solution
@@ -171,11 +194,8 @@ def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: 
     ``(psi, omega)`` of ``analysis.converged.solve_cavity`` at ``re`` (default: solved here
     on ``n_fd``).
     """
-    import equinox as eqx
     import scipy.interpolate as si
 
-    from ..engine import neighbours as nbl
-    from ..engine.rates import evaluate_rates
     from ..physics.kernels import get_kernel
 
     scene, st, params, (psi, omega) = _converged_on_particles(re, nx, n_fd, solution, options)
@@ -184,10 +204,7 @@ def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: 
     nf, dx = scene.n_fluid, 1.0 / nx
     x = np.asarray(st.x[:nf], np.float64)
     lap = np.stack([-f_om.ev(x[:, 0], x[:, 1], dy=1), f_om.ev(x[:, 0], x[:, 1], dx=1)], 1)
-    nl = nbl.build(scene, st.x)
-    acc = [np.asarray(evaluate_rates(scene, st, nl, p, st.rho[:nf]).dvdt[:nf], np.float64)
-           for p in (params, eqx.tree_at(lambda p: p.nu, params, params.nu * 0))]
-    sph, exact = acc[0] - acc[1], float(params.nu) * lap
+    sph, exact = viscous_acceleration(scene, st, params), float(params.nu) * lap
     reach = get_kernel(scene.kernel).support * float(params.h)
     faces = {"lid": (1 - x[:, 1], x[:, 0], 0), "bottom": (x[:, 1], x[:, 0], 0),
              "left": (x[:, 0], x[:, 1], 1), "right": (1 - x[:, 0], x[:, 1], 1)}
@@ -199,7 +216,7 @@ def wall_consistency(re: float = 100.0, nx: int = 50, *, n_fd: int = 128, edge: 
             part: {"sph": float(sph[m, comp].sum() * dx**2), "exact": float(exact[m, comp].sum()
                                                                             * dx**2)}
             for part, m in (("middle", mid), ("ends", band & ~mid))}
-    deep = np.min(np.stack([x[:, 0], 1 - x[:, 0], x[:, 1], 1 - x[:, 1]]), axis=0) > reach
+    deep = distance_to_walls(x) > reach
     e, a = exact[deep], sph[deep]
     out["interior"] = {"rel_rms": float(np.sqrt(np.mean((a - e) ** 2) / np.mean(e**2))),
                        "slope": float(np.sum(a * e) / np.sum(e * e))}
