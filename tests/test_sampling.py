@@ -81,6 +81,52 @@ def test_quadratic_wall_velocity_continues_a_curved_boundary_layer_through_the_w
     assert errs["linear"] > 0.5 * (1.5 / 24) ** 2, errs
 
 
+def test_wall_depth_floor_bounds_the_ghosts_shear_and_leaves_the_lattice_exact():
+    """``Scene.wall_depth_floor``. On the lattice the first fluid row is half a spacing deep,
+    so a floor of 0.5 dx leaves the linear and quadratic profiles exact (u = y, u = y^2).
+    A fluid particle pressed to 0.07 dx under the lid's corner with u = -0.47 (what the
+    failed run at Re = 1000, nx = 50, p_b = 2 rho0 c0^2 had at t = 34.8 L/U) makes the lid's
+    deep ghosts see only it: their velocity is v_wall + (v_wall - v_f) d_w / max(d_f, floor
+    dx), 10-20 U with a floor of 0.25 dx, and the floor bounds it at d_w / (floor dx)."""
+    nx = 24
+    dx = 1.0 / nx
+    for f, exact in ((lambda x, y: np.stack([y, 0.0 * y], 1), lambda y: y),
+                     (lambda x, y: np.stack([y**2, 0.0 * y], 1), lambda y: y**2)):
+        scene, state, params = cavity.setup(re=100.0, nx=nx, wall_depth_floor=0.5)
+        state = _with_velocity(state, scene.n_fluid, f)
+        v = np.asarray(mirrored_wall_velocity(scene, state, params,
+                                              form="quadratic"))[scene.n_fluid:]
+        xw = np.asarray(state.x[scene.n_fluid:])
+        depth = np.maximum(-xw[:, 1], xw[:, 1] - 1.0)
+        away = (xw[:, 0] > 0.2) & (xw[:, 0] < 0.8) & (depth > 0) & (depth < 2.0 * dx)
+        assert np.abs(v[away, 0] - exact(xw[away, 1])).max() < 1e-5
+
+    worst = {}
+    for floor in (0.25, 0.5):
+        scene, state, params = cavity.setup(re=1000.0, nx=nx, wall_depth_floor=floor)
+        nf = scene.n_fluid
+        x = np.array(state.x[:nf])
+        corner = int(np.argmin(np.hypot(x[:, 0], x[:, 1] - 1.0)))  # (dx/2, 1 - dx/2)
+        u = np.zeros((nf, 2))
+        u[:, 0] = 0.1
+        u[corner] = [-0.47, 0.47]
+        x[corner] = [0.6 * dx, 1.0 - 0.07 * dx]
+        state = eqx.tree_at(lambda s: (s.x, s.v), state,
+                            (state.x.at[:nf].set(jnp.asarray(x, state.x.dtype)),
+                             state.v.at[:nf].set(jnp.asarray(u, state.v.dtype))))
+        xw = np.asarray(state.x[nf:])
+        lid = (xw[:, 1] > 1.0) & (xw[:, 0] > 0) & (xw[:, 0] < 3 * dx)  # over the corner
+        d_w = xw[lid, 1] - 1.0
+        for form in ("linear", "quadratic"):
+            v = np.asarray(mirrored_wall_velocity(scene, state, params, form=form))[nf:]
+            worst[floor, form] = np.abs(v[lid, 0] - 1.0).max()
+            if form == "linear":  # |v_wall - v_f| <= 1.47: the profile's slope is bounded
+                assert np.all(np.abs(v[lid, 0] - 1.0) <= d_w / (floor * dx) * 1.47 + 1e-4)
+    assert worst[0.25, "quadratic"] > 10.0, worst  # the amplified shear the floor is for
+    for form in ("linear", "quadratic"):
+        assert worst[0.5, form] < 0.65 * worst[0.25, form], worst
+
+
 def test_quadratic_wall_velocity_has_finite_derivatives_with_fluid_on_the_wall_surface():
     """float32: a wall particle whose only fluid neighbour sits 1.8e-4 d_min in front of the
     wall surface (seen at step 264 of the default cavity at nx = 30) has moments S2 S4 of

@@ -105,7 +105,8 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form in ("linear", "quadratic"):
         v_w = profile_wall_velocity(scene, xw, d_wf, w, v_f, vw, floor=floor,
-                                    d_min=0.25 * (state.m[nf:] / params.rho0) ** (1 / scene.dim),
+                                    d_min=scene.wall_depth_floor
+                                    * (state.m[nf:] / params.rho0) ** (1 / scene.dim),
                                     h=params.h, form=form)
     else:
         v_w = no_slip_velocity(w.sum(1), jnp.einsum("wk,wkd->wd", w, v_f), vw, floor=floor)

@@ -265,6 +265,14 @@ class Scene:
         surface at the pair's distances, v_j = v_wall + (v_wall - v_i) d_j / d_i, Morris,
         Fox & Zhu 1997 sec. 3.3: exact for a linear profile; the wall surfaces are the
         faces of the ``fluid_lo``-``fluid_hi`` box on walled axes).
+      wall_depth_floor: floor, in particle spacings, of the fluid depth in front of a wall
+        that the "linear", "quadratic" and "mirror" wall velocities divide by: a ghost at
+        depth d_w gets v_wall + (v_wall - v_f) d_w / max(d_f, floor dx). A fluid particle
+        pressed closer to the wall than the floor would otherwise lend the deeper ghosts a
+        shear of (v_wall - v_f) / d_f: at the lid's corner of the cavity (Re = 1000,
+        nx = 50, twice the background pressure) one at 0.07 dx gave ghosts 10-22 U and the
+        transport velocity's convective term then drove fluid through the side wall
+        (docs/validation.md, "The lid's corner"). In (0, 1].
       tension: whether a pressure may fall below the reference pressure p(rho0) (the
         ambient pressure at a free surface). ``False`` floors the fluid's density at rho0
         and its pressure and the walls' extrapolated pressure at p(rho0): a free-surface
@@ -325,6 +333,7 @@ class Scene:
     kernel_correction: bool = False
     gradient_correction: bool = False
     viscous_regulariser: float = MORRIS_REGULARISER
+    wall_depth_floor: float = 0.25
     transport_velocity: bool = True
     transport_stress: str = "conservative"
     body_force: bool = False
@@ -382,6 +391,9 @@ class Scene:
         if not self.viscous_regulariser > 0:
             raise ValueError(f"viscous_regulariser must be > 0 (eta^2 / h^2), got "
                              f"viscous_regulariser={self.viscous_regulariser!r}")
+        if not 0 < self.wall_depth_floor <= 1:
+            raise ValueError(f"wall_depth_floor must be in (0, 1] (spacings), got "
+                             f"wall_depth_floor={self.wall_depth_floor!r}")
         if self.skin < 0:
             raise ValueError(f"skin must be >= 0, got skin={self.skin!r}")
         for name in ("row_block", "build_block"):

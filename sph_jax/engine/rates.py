@@ -106,7 +106,8 @@ def profile_wall_velocity(scene, x_w, d_wf, w, v_f, v_wall, *, floor, d_min, h,
 
 def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j, rows):
     """``v_j`` with the wall neighbours' velocity mirrored per pair (``Scene.wall_velocity``
-    "mirror", ``boundary.mirror_wall_velocity_pair``); d_i floored at a quarter spacing."""
+    "mirror", ``boundary.mirror_wall_velocity_pair``); d_i floored at ``Scene.wall_depth_floor``
+    spacings."""
     nf = scene.n_fluid
     wall = pf.mask & (pf.j >= nf)
     x_j = _gather(state.x, pf.j)
@@ -115,7 +116,7 @@ def _mirrored(scene: Scene, state: State, params: Params, pf, v_f, v_j, rows):
     lo, hi, walled = wall_box(scene, v_f.dtype)
     spacing = (_take(state.m, rows) / _take(state.rho, rows)) ** (1.0 / scene.dim)
     mirrored = mirror_wall_velocity_pair(pf.xij, x_j, v_f, _gather(vw, pf.j), lo, hi, walled,
-                                         d_min=0.25 * spacing[:, None])
+                                         d_min=scene.wall_depth_floor * spacing[:, None])
     return jnp.where(wall[..., None], mirrored, v_j)
 
 
@@ -292,7 +293,8 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
         if scene.wall_velocity in ("linear", "quadratic"):
             v_w = profile_wall_velocity(scene, x[nf:], -pw.xij, jnp.where(fluid_mask, pw.w, 0.0),
                                         g[..., 2:], v_wall, floor=floor,
-                                        d_min=0.25 * (m[nf:] / params.rho0) ** (1 / dim),
+                                        d_min=scene.wall_depth_floor
+                                        * (m[nf:] / params.rho0) ** (1 / dim),
                                         h=params.h, form=scene.wall_velocity)
         else:
             v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)

@@ -66,6 +66,13 @@ BUDGET = {
     "viscosity: eta = 0.1 dx": ("Morris's regulariser eta = 0.1 dx (eta^2 = 0.0025 h^2) in "
                                 "place of his 0.1 h: the interior Laplacian 0.995 instead of "
                                 "0.98", {"options": {"viscous_regulariser": 0.0025}}),
+    "walls: depth floor dx / 2": ("the fluid's depth in front of a wall floored at half a "
+                                  "spacing (Scene.wall_depth_floor) instead of a quarter",
+                                  {"options": {"wall_depth_floor": 0.5}}),
+    "disorder: p_b x 2, depth floor dx / 2": ("twice the background pressure, with the depth "
+                                              "floor that keeps it stable at the lid's corner",
+                                              {"options": {"pb_factor": 2.0,
+                                                           "wall_depth_floor": 0.5}}),
     "averaging: 1 L/U": ("results from the last 1 L/U instead of 2 W = 20 L/U",
                          {"average_time": 1.0}),
 }
