@@ -40,7 +40,7 @@ import jax.numpy as jnp
 
 from ..engine.core import Params, Scene, State
 from ..engine.neighbours import candidates_at, displacement, gather
-from ..engine.rates import SHEPARD_FLOOR, profile_wall_velocity, wall_velocity
+from ..engine.rates import SHEPARD_FLOOR, profile_wall_velocity, wall_depth_min, wall_velocity
 from ..engine.validation import check_params, check_shapes
 from ..physics.boundary import no_slip_velocity
 from ..physics.kernels import get_kernel
@@ -105,8 +105,7 @@ def mirrored_wall_velocity(scene: Scene, state: State, params: Params, *, form="
     floor = SHEPARD_FLOOR * kern.w(jnp.zeros((), state.x.dtype), params.h, scene.dim)
     if form in ("linear", "quadratic"):
         v_w = profile_wall_velocity(scene, xw, d_wf, w, v_f, vw, floor=floor,
-                                    d_min=scene.wall_depth_floor
-                                    * (state.m[nf:] / params.rho0) ** (1 / scene.dim),
+                                    d_min=wall_depth_min(scene, state.m[nf:], params.rho0),
                                     h=params.h, form=form)
     else:
         v_w = no_slip_velocity(w.sum(1), jnp.einsum("wk,wkd->wd", w, v_f), vw, floor=floor)

@@ -270,7 +270,7 @@ class Scene:
         depth d_w gets v_wall + (v_wall - v_f) d_w / max(d_f, floor dx). A fluid particle
         pressed closer to the wall than the floor would otherwise lend the deeper ghosts a
         shear of (v_wall - v_f) / d_f: at the lid's corner of the cavity (Re = 1000,
-        nx = 50, twice the background pressure) one at 0.07 dx gave ghosts 10-22 U and the
+        nx = 50, twice the background pressure) one at 0.07 dx gave ghosts 7-22 U and the
         transport velocity's convective term then drove fluid through the side wall
         (docs/validation.md, "The lid's corner"). In (0, 1].
       tension: whether a pressure may fall below the reference pressure p(rho0) (the

@@ -61,7 +61,8 @@ from . import neighbours as nbl
 from .core import Kind, Params, Scene, State, Status
 
 __all__ = ["evaluate_rates", "fluid_density", "wall_fields", "strain_rates", "momentum", "energy",
-           "wall_velocity", "wall_box", "coincidence", "profile_wall_velocity", "SHEPARD_FLOOR"]
+           "wall_velocity", "wall_box", "coincidence", "profile_wall_velocity", "wall_depth_min",
+           "SHEPARD_FLOOR"]
 
 SHEPARD_FLOOR = 1e-6  # wall extrapolations' reference weight, in units of W(0, h)
 
@@ -78,6 +79,12 @@ def wall_box(scene: Scene, dtype):
     lo = jnp.asarray(scene.fluid_lo if scene.fluid_lo is not None else scene.box_lo, dtype)
     hi = jnp.asarray(scene.fluid_hi if scene.fluid_hi is not None else scene.box_hi, dtype)
     return lo, hi, tuple(not p for p in scene.periodic)
+
+
+def wall_depth_min(scene: Scene, m_w, rho0):
+    """The floor of the fluid's depth in front of wall particles of mass ``m_w`` ``(Nw,)``:
+    ``Scene.wall_depth_floor`` of their spacing (m_w / rho0)^(1/dim) [m]."""
+    return scene.wall_depth_floor * (m_w / rho0) ** (1 / scene.dim)
 
 
 def profile_wall_velocity(scene, x_w, d_wf, w, v_f, v_wall, *, floor, d_min, h,
@@ -293,8 +300,7 @@ def wall_fields(scene: Scene, state: State, nl, params: Params, f: _Fluid) -> _W
         if scene.wall_velocity in ("linear", "quadratic"):
             v_w = profile_wall_velocity(scene, x[nf:], -pw.xij, jnp.where(fluid_mask, pw.w, 0.0),
                                         g[..., 2:], v_wall, floor=floor,
-                                        d_min=scene.wall_depth_floor
-                                        * (m[nf:] / params.rho0) ** (1 / dim),
+                                        d_min=wall_depth_min(scene, m[nf:], params.rho0),
                                         h=params.h, form=scene.wall_velocity)
         else:
             v_w = extrapolate_wall_velocity(pw, fluid_mask, g[..., 2:], v_wall, floor=floor)
