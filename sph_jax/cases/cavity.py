@@ -16,6 +16,9 @@ same cost; ``studies.accuracy``), transport-velocity formulation with p_b = rho0
 in 2-D, the drift's advective term ((v~ - v) . grad) v in place of Adami's stress
 (``Scene.transport_stress="advective"``: at Re = 400, nx = 50 and Re = 1000, nx = 100 every
 centreline error smaller, psi_min 0.78 -> 0.28 % and 1.75 -> 0.46 % strong; docs/validation.md),
+in 2-D the fluid's depth before a wall that the wall velocity divides by floored at dx / 2
+(``Scene.wall_depth_floor``: the first row's depth on the lattice, where 0.25 dx let a
+particle pressed under the lid's corner give the ghosts an unresolved shear),
 kick-drift-kick at 0.9 of the stable dt (notes in ``docs/physics-notes.md``).
 
 ``scheme="thesis"`` is the seed thesis's set-up (chapter 5.3, after Liu & Liu
@@ -120,10 +123,13 @@ SCHEMES = ("modern", "thesis")
 # 0.0161, 0.0157, 0.0077, 1.16 % weak, Re_eff 370; with quadratic walls see
 # docs/validation.md ("Numerical dissipation"). 3-D keeps the quintic at h = 1.2 dx and the
 # linear wall velocity (not measured with the new ones).
+# 2-D: the wall-depth floor at dx / 2 (docs/validation.md, "A floor of half a spacing");
+# 3-D: ``Scene``'s own (not measured there).
 MODERN_DEFAULTS = {2: {"kernel": "wendland_c4", "wall_velocity": "quadratic",
-                       "transport_stress": "advective"},
+                       "transport_stress": "advective", "wall_depth_floor": 0.5},
                    3: {"kernel": "quintic", "wall_velocity": "linear",
-                       "transport_stress": "conservative"}}
+                       "transport_stress": "conservative",
+                       "wall_depth_floor": Scene.wall_depth_floor}}
 # h / dx of each kernel the modern scheme has a default for (the defaults' own included): the
 # ones measured in docs/validation.md (the quintic pairs at h = 1.5 dx; the Wendlands do not).
 KERNEL_H_FACTORS = {"quintic": 1.2, "wendland_c2": 2.0, "wendland_c4": 2.0}
@@ -315,6 +321,7 @@ def setup_modern(re: float = 100.0, nx: int = 50, *, kernel: str | None = None,
         viscosity=True, transport_velocity=transport_velocity, body_force=False,
         wall_model="adami", wall_velocity=MODERN_DEFAULTS[dim]["wall_velocity"], gamma=gamma,
         transport_stress=MODERN_DEFAULTS[dim]["transport_stress"],
+        wall_depth_floor=MODERN_DEFAULTS[dim]["wall_depth_floor"],
         lid_direction=(1.0,) + (0.0,) * (dim - 1),
         fluid_lo=(0.0,) * dim, fluid_hi=(length,) * dim,
         escape_margin=0.5 * dx,  # through the wall: past its first particle row

@@ -66,20 +66,19 @@ BUDGET = {
     "viscosity: eta = 0.1 dx": ("Morris's regulariser eta = 0.1 dx (eta^2 = 0.0025 h^2) in "
                                 "place of his 0.1 h: the interior Laplacian 0.995 instead of "
                                 "0.98", {"options": {"viscous_regulariser": 0.0025}}),
-    "walls: depth floor dx / 2": ("the fluid's depth in front of a wall floored at half a "
-                                  "spacing (Scene.wall_depth_floor) instead of a quarter",
-                                  {"options": {"wall_depth_floor": 0.5}}),
-    "disorder: p_b x 2, depth floor dx / 2": ("twice the background pressure, with the depth "
-                                              "floor that keeps it stable at the lid's corner",
-                                              {"options": {"pb_factor": 2.0,
-                                                           "wall_depth_floor": 0.5}}),
+    "walls: depth floor dx / 4": ("the fluid's depth in front of a wall floored at a quarter "
+                                  "spacing (Scene.wall_depth_floor; the default until "
+                                  "2026-12-24) instead of half",
+                                  {"options": {"wall_depth_floor": 0.25}}),
+    "disorder: p_b x 2": ("twice the background pressure (stable at the lid's corner with "
+                          "the default depth floor, dx / 2)", {"options": {"pb_factor": 2.0}}),
     "averaging: 1 L/U": ("results from the last 1 L/U instead of 2 W = 20 L/U",
                          {"average_time": 1.0}),
 }
 
 # Method configurations of the convergence study: today's default and the ones before it
-# (each with the drift term it had then: Adami's stress).
-_THEN = {"transport_stress": "conservative"}
+# (each with the drift term and wall-depth floor it had then: Adami's stress, dx / 4).
+_THEN = {"transport_stress": "conservative", "wall_depth_floor": 0.25}
 CONFIGS = {"default": {},
            "quintic, h = 1.2 dx, linear walls (default until 2026-12-22)":
                {"options": {"kernel": "quintic", "h_factor": 1.2, "wall_velocity": "linear",
