@@ -7,21 +7,22 @@ into a scatter-add over the ``(N, K)`` slots. This compiles, in one process, thr
 and times them in alternated rounds (best of ``--rounds`` and each round's ratio; this
 machine's speed swings between minutes, so compare within one call only):
 
-* ``forward``: the rollout that ``examples/gradient_memory.py`` differentiates (cavity
-  Re = 100, buffers from ``fit_capacity``, the centreline error, ``checked``);
+* ``forward``: the rollout of ``gradient_timing.cavity_objective`` (the one that
+  ``examples/gradient_memory.py`` differentiates);
 * ``grad``: ``jax.grad`` of it with ``checkpoint="adjoint"``;
-* ``grad, free transpose``: the same with every gather that is not ``from_memory``
-  given a ``custom_vjp`` whose cotangent is a broadcast mean (no scatter): **wrong values**,
-  the cost of a reverse pass whose gathers transpose for (almost) nothing - what any
-  reverse-list gather or sorted segment sum could at best achieve.
+* ``grad, free transpose``: the same with every gather of ``engine.rates`` (the step's
+  only neighbour gathers) that is not ``from_memory`` given a ``custom_vjp`` whose
+  cotangent is a broadcast mean (no scatter): **wrong values**, the cost of a reverse pass
+  whose gathers transpose for (almost) nothing - what any reverse-list gather or sorted
+  segment sum could at best achieve.
 """
 
 import argparse
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from gradient_timing import alternated_rounds, cavity_objective
 
 
 def free_transpose(gather):
@@ -57,21 +58,10 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=5)
     a = ap.parse_args()
-    import sph_jax
     import sph_jax.engine.rates as rates
-    from sph_jax.analysis.gradients import checked
-    from sph_jax.analysis.observables import centreline_error, ghia_reference
-    from sph_jax.cases import cavity
-    from sph_jax.engine.capacity import fit_capacity
 
-    scene, state, params = cavity.setup(re=100.0, nx=a.nx)
-    scene = fit_capacity(scene, state, params, a.steps)
-    ref = ghia_reference(100)
-
-    def f(p):
-        s, _ = sph_jax.simulate(scene, state, p, a.steps, checkpoint="adjoint")
-        return checked(centreline_error(scene, s, p, ref), s)
-
+    scene, _, params, objective = cavity_objective(a.nx, a.steps)
+    f = objective("adjoint")
     programs = {"forward": jax.jit(f).lower(params).compile(),
                 "grad": jax.jit(jax.grad(f)).lower(params).compile()}
     jax.clear_caches()  # else the inner jitted step is reused, traced with the true gather
@@ -85,13 +75,8 @@ def main():
         print(f"{name}: " + (f"error {float(out):.6f}" if name == "forward"
                              else f"d error / d h = {float(out.h):.6g}"))
     best = dict.fromkeys(programs, np.inf)
-    for r in range(a.rounds):
-        took = {}
-        for name, fn in programs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(params))
-            took[name] = time.perf_counter() - t0
-            best[name] = min(best[name], took[name])
+    for r, took in enumerate(alternated_rounds(programs, params, a.rounds)):
+        best = {k: min(v, took[k]) for k, v in best.items()}
         print(f"round {r}: " + ", ".join(f"{k} {v:.2f} s" for k, v in took.items())
               + f"; free / true {took['grad, free transpose'] / took['grad']:.2f}", flush=True)
     print(f"nx = {a.nx}, {scene.n} particles, {a.steps} steps, best of {a.rounds}: "

@@ -27,6 +27,7 @@ import time
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from gradient_timing import alternated_rounds, cavity_objective
 
 
 def main():
@@ -36,27 +37,13 @@ def main():
     ap.add_argument("--checkpoints", default="step,nested")
     ap.add_argument("--rounds", type=int, default=3)
     a = ap.parse_args()
-    import sph_jax
-    from sph_jax.analysis.gradients import checked
-    from sph_jax.analysis.observables import centreline_error, ghia_reference
-    from sph_jax.cases import cavity
-    from sph_jax.engine.capacity import fit_capacity
     from sph_jax.engine.rollouts import initialise
     from sph_jax.engine.step import make_step
 
-    scene, state, params = cavity.setup(re=100.0, nx=a.nx)
-    scene = fit_capacity(scene, state, params, a.steps)
-    ref = ghia_reference(100)
-
-    def objective(ck):
-        def f(p):
-            s, _ = sph_jax.simulate(scene, state, p, a.steps, checkpoint=ck)
-            return checked(centreline_error(scene, s, p, ref), s)
-        return f
-
+    scene, state, params, objective = cavity_objective(a.nx, a.steps)
     fns = {"forward": jax.jit(objective(False))}
     for ck in a.checkpoints.split(","):
-        fns[f"grad {ck}"] = jax.jit(jax.grad(objective(False if ck == "none" else ck)))
+        fns[f"grad {ck}"] = jax.jit(jax.grad(objective(ck)))
 
     tangent = jax.tree_util.tree_map(jnp.zeros_like, params)
     tangent = eqx.tree_at(lambda q: q.h, tangent, jnp.ones_like(params.h))
@@ -83,12 +70,10 @@ def main():
         jax.block_until_ready(f(params))
         print(f"{name}: compiled and ran once in {time.perf_counter() - t0:.1f} s", flush=True)
     best = {name: float("inf") for name in fns}
-    for r in range(a.rounds):
+    for r, took in enumerate(alternated_rounds(fns, params, a.rounds)):
         row = []
-        for name, f in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(params))
-            ms = (time.perf_counter() - t0) / a.steps * 1e3
+        for name, s in took.items():
+            ms = s / a.steps * 1e3
             best[name] = min(best[name], ms)
             row.append(f"{name} {ms:.3f}")
         print(f"round {r + 1}, ms per step: " + ", ".join(row), flush=True)

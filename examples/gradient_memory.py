@@ -13,6 +13,7 @@ import argparse
 import time
 
 import jax
+from gradient_timing import cavity_objective
 
 
 def main():
@@ -23,21 +24,8 @@ def main():
     ap.add_argument("--x64", action="store_true")
     a = ap.parse_args()
     jax.config.update("jax_enable_x64", a.x64)
-    import sph_jax
-    from sph_jax.analysis.gradients import checked
-    from sph_jax.analysis.observables import centreline_error, ghia_reference
-    from sph_jax.cases import cavity
-    from sph_jax.engine.capacity import fit_capacity
-
-    ck = False if a.checkpoint == "none" else a.checkpoint
-    scene, state, params = cavity.setup(re=100.0, nx=a.nx)
-    scene = fit_capacity(scene, state, params, a.steps)
-    ref = ghia_reference(100)
-
-    def f(p):
-        s, _ = sph_jax.simulate(scene, state, p, a.steps, checkpoint=ck)
-        return checked(centreline_error(scene, s, p, ref), s)
-
+    scene, _, params, objective = cavity_objective(a.nx, a.steps)
+    f = objective(a.checkpoint)
     fj, gj = jax.jit(f), jax.jit(jax.grad(f))
     t0 = time.perf_counter()
     jax.block_until_ready(fj(params))
