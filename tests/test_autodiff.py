@@ -4,6 +4,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import sph_jax
 from sph_jax.analysis import sample_velocity
@@ -39,14 +40,18 @@ def test_grad_cavity_every_param_is_finite_and_matches_fd():
         np.testing.assert_allclose(getattr(g, name), fd, rtol=1e-4, atol=1e-9, err_msg=name)
 
 
-def test_grad_poiseuille_and_taylor_green_smoke():
-    for mod, kw in ((poiseuille, dict(nu=1.0, u_max=1.0, nx=6)),
-                    (taylor_green, dict(re=100.0, nx=12))):
-        scene, state, params = mod.setup(**kw)
-        g = jax.grad(lambda p: jnp.sum(sph_jax.simulate(scene, state, p, N)[0].v ** 2))(params)
-        leaves = jax.tree_util.tree_leaves(g)
-        assert all(np.all(np.isfinite(x)) for x in leaves)
-        assert abs(float(g.nu)) > 0
+@pytest.mark.parametrize("case", [
+    "taylor_green",  # periodic, no walls: a path the cavity's gradient tests do not take
+    # walls with a body force: the cavity's wall paths, checked against finite differences above
+    pytest.param("poiseuille", marks=pytest.mark.slow)])
+def test_grad_poiseuille_and_taylor_green_smoke(case):
+    mod, kw = {"poiseuille": (poiseuille, dict(nu=1.0, u_max=1.0, nx=6)),
+               "taylor_green": (taylor_green, dict(re=100.0, nx=12))}[case]
+    scene, state, params = mod.setup(**kw)
+    g = jax.grad(lambda p: jnp.sum(sph_jax.simulate(scene, state, p, N)[0].v ** 2))(params)
+    leaves = jax.tree_util.tree_leaves(g)
+    assert all(np.all(np.isfinite(x)) for x in leaves)
+    assert abs(float(g.nu)) > 0
 
 
 def test_vmap_over_params_equals_loop():

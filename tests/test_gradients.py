@@ -68,7 +68,13 @@ def test_taylor_20_steps_each_parameter(problem, name):
     _check(taylor_test(_objective(problem, 20), params, direction(params, (name,), seed=1)))
 
 
-def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(problem):
+@pytest.mark.parametrize("checkpoints", [
+    ("adjoint",),  # the package's own reverse pass (replay, ring of lists): in the default suite
+    # the library's checkpoints (``jax.checkpoint`` per step and nested) are checked against
+    # finite differences by the Taylor tests; against plain reverse mode across rebuilds here
+    pytest.param(("step", "nested"), marks=pytest.mark.slow)])
+def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(problem,
+                                                                               checkpoints):
     """``"step"``, ``"nested"`` and ``"adjoint"`` give the gradient of plain reverse mode
     (which stores everything), every leaf, in a rollout whose neighbour list is rebuilt: with
     a skin of 2 % of the default (and the grid's own cut-off, no room for h) the list is
@@ -88,7 +94,8 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
     assert int(carry[0].status) == 0 and int(carry[1].n_builds) >= 5
     assert not np.array_equal(np.asarray(carry[1].idx), np.asarray(carries[0][1].idx))
     one_list = small.n * small.neighbour_capacity * 2  # int16 indices
-    for ring, list_bytes in ((0, 0), (3, 3 * one_list), (31, ADJOINT_LIST_BYTES)):
+    rings = ((0, 0), (3, 3 * one_list), (31, ADJOINT_LIST_BYTES))
+    for ring, list_bytes in rings if "adjoint" in checkpoints else ():
         # the lists kept by the forward pass: none (every one rebuilt), the last 3 (the
         # earlier ones rebuilt), or all
         storage = carry_storage(small, 30, list_bytes=list_bytes)
@@ -114,7 +121,7 @@ def test_every_checkpointing_gives_the_plain_gradient_across_neighbour_rebuilds(
         return checked(centreline_error(small, s, p, ref), s)
 
     plain, *others = (jax.jit(jax.grad(lambda p, ck=ck: f(p, ck)))(params)
-                      for ck in (False, "step", "nested", "adjoint"))
+                      for ck in (False, *checkpoints))
     for g in others:
         for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(g)):
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-10, atol=1e-14)

@@ -99,7 +99,8 @@ print(json.dumps(out))
 
 
 def _run_devices(n):
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}")
+    env = dict(os.environ, XLA_FLAGS=(os.environ.get("XLA_FLAGS", "")
+                                       + f" --xla_force_host_platform_device_count={n}"))
     p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True,
                        env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
