@@ -80,7 +80,7 @@ def part_a(nx, t_end, alpha_true, beta_true, n_iter):
         return checked(centreline_error(scene, s, p, target), s)
 
     def residuals(p):
-        return centreline_residuals(scene, roll(p), p, target)
+        return centreline_residuals(scene, roll(p, False), p, target)
 
     t0 = time.perf_counter()
     gn = cal.gauss_newton(residuals, truth, ("alpha", "beta"))
@@ -122,8 +122,10 @@ def part_a(nx, t_end, alpha_true, beta_true, n_iter):
 
 
 def _rollout(scene, state, n_steps):
-    def roll(p):
-        return sph_jax.simulate(scene, state, p, n_steps, checkpoint="nested")[0]
+    # reverse mode (the fits) through the package's own reverse pass; forward mode (the
+    # Gauss-Newton matrix) needs no checkpointing, and "adjoint" has none
+    def roll(p, checkpoint="adjoint"):
+        return sph_jax.simulate(scene, state, p, n_steps, checkpoint=checkpoint)[0]
 
     return roll
 

@@ -106,8 +106,10 @@ def test_alpha_is_recovered_from_a_target_profile():
     scene, state, params, n, _ = cal.cavity_av_problem(nx=8, t_end=0.05, alpha=0.5, beta=1.0)
     scene = fit_capacity(scene, state, params, n)
 
-    def roll(p):
-        return sph_jax.simulate(scene, state, p, n, checkpoint="nested")[0]
+    # the fit in reverse mode through the package's own reverse pass; the Gauss-Newton
+    # matrix in forward mode, which needs no checkpointing ("adjoint" has no JVP)
+    def roll(p, checkpoint="adjoint"):
+        return sph_jax.simulate(scene, state, p, n, checkpoint=checkpoint)[0]
 
     ref = ghia_reference(100)
     s = roll(params)
@@ -119,8 +121,8 @@ def test_alpha_is_recovered_from_a_target_profile():
                         optimizer=optax.adam(optax.exponential_decay(0.2, 25, 0.3)))
     assert float(fit["params"].alpha) == pytest.approx(0.5, rel=0.02), fit["values"][-5:]
     # beta is far less visible than alpha in the same data (low Mach: beta mu^2 << alpha c mu)
-    gn = cal.gauss_newton(lambda p: centreline_residuals(scene, roll(p), p, target), params,
-                          ("alpha", "beta"))
+    gn = cal.gauss_newton(lambda p: centreline_residuals(scene, roll(p, False), p, target),
+                          params, ("alpha", "beta"))
     assert gn["matrix"][1, 1] < 0.1 * gn["matrix"][0, 0]
 
 

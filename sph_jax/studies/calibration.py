@@ -165,7 +165,7 @@ def gauss_newton(residuals, params: Params, names, *, transform: str = "log") ->
 
 def cavity_av_problem(re: float = 100.0, nx: int = 20, *, t_end: float = 10.0,
                       alpha: float = 1.0, beta: float = 0.0, alpha_max: float = 1.0,
-                      checkpoint="nested", **options):
+                      checkpoint="adjoint", **options):
     """The cavity with Monaghan artificial viscosity as its only dissipation.
 
     The modern scheme (``cavity.setup``) with ``viscosity="none"`` and
@@ -178,7 +178,9 @@ def cavity_av_problem(re: float = 100.0, nx: int = 20, *, t_end: float = 10.0,
 
     Returns ``(scene, state, params, n_steps, rollout)`` with
     ``rollout(params) -> final State`` after ``n_steps`` steps to ``t_end`` (L/U)
-    (``simulate`` with ``checkpoint``, differentiable).
+    (``simulate`` with ``checkpoint``: by default ``"adjoint"``, the package's own reverse
+    pass, which is reverse mode only; give ``checkpoint=False`` for ``jax.jvp``, e.g.
+    ``gauss_newton``, which needs no checkpointing).
     """
     scene, state, params = cavity.setup(re=re, nx=nx, viscosity="none",
                                         artificial_viscosity=True, **options)
