@@ -10,7 +10,7 @@ import pytest
 from sph_jax.cases import cavity, dam_break, periodic
 from sph_jax.engine import neighbours as nbl
 from sph_jax.engine import rates
-from sph_jax.engine.core import ROW_BLOCK_SLOTS, ROW_BLOCK_THRESHOLD, Scene
+from sph_jax.engine.core import BLOCK_ALIGN, ROW_BLOCK_SLOTS, ROW_BLOCK_THRESHOLD, Scene
 
 FIELDS = ("rho", "p", "dvdt", "dvtdt", "drhodt", "dedt", "v_xsph", "status")
 
@@ -93,7 +93,18 @@ def test_row_block_choice_and_validation():
     scene, _, _ = cavity.setup(re=100.0, nx=20)
     assert scene.fluid_row_block is None  # small: all rows at once
     big = scene.replace(n_fluid=2 * ROW_BLOCK_THRESHOLD // scene.neighbour_capacity)
-    assert big.fluid_row_block == ROW_BLOCK_SLOTS // scene.neighbour_capacity
+    target = ROW_BLOCK_SLOTS // scene.neighbour_capacity
+    # about ROW_BLOCK_SLOTS slots a block, evened out: no row past the last whole block (the
+    # last block starts at n_fluid - block, so those rows would be computed twice)
+    # and a multiple of BLOCK_ALIGN rows (blocks of 1429 rows ran 1.25x slower than of 1432)
+    n_blocks = -(-big.n_fluid // big.fluid_row_block)
+    assert n_blocks == -(-big.n_fluid // target)
+    assert big.fluid_row_block % BLOCK_ALIGN == 0
+    assert 0 <= n_blocks * big.fluid_row_block - big.n_fluid < n_blocks * BLOCK_ALIGN
+    odd = scene.replace(n_fluid=10000, neighbour_capacity=57)  # Taylor-Green's nx = 100
+    assert odd.fluid_row_block == 2000  # five blocks of 2000, not of 2299 (1495 rows twice)
+    assert odd.replace(neighbour_capacity=91).fluid_row_block == 1440  # 7 x 1429, aligned
+    assert odd.replace(row_block=1429).fluid_row_block == 1429  # a block asked for is kept
     assert big.replace(row_block=0).fluid_row_block is None
     assert scene.replace(row_block=10 ** 6).fluid_row_block is None  # one block: all rows
     # the CSPM density filter and the strain-rate stress need every row first

@@ -26,7 +26,7 @@ from ..physics.terms import MORRIS_REGULARISER
 from .ranges import check_params
 
 __all__ = ["Kind", "Status", "OVERFLOW", "CAUSE_ORDER", "COINCIDENT_FRACTION", "ROW_BLOCK_SLOTS",
-           "ROW_BLOCK_THRESHOLD", "BUILD_BLOCK_THRESHOLD", "BLOCK_MIN_ROWS",
+           "ROW_BLOCK_THRESHOLD", "BUILD_BLOCK_THRESHOLD", "BLOCK_MIN_ROWS", "BLOCK_ALIGN",
            "Scene", "Params",
            "State", "describe_status", "first_cause", "SimulationError"]
 
@@ -101,6 +101,8 @@ BUILD_BLOCK_THRESHOLD = 2**21
 # the ABC box at nx = 24 at 0.07 M particle-steps/s against 0.12 unblocked and 0.13 in
 # 256-row blocks (performance page)
 BLOCK_MIN_ROWS = 256
+# a default block's rows are a multiple of this (vector width; see _block)
+BLOCK_ALIGN = 16
 
 
 # the bits the host driver mends by growing buffers (and rerunning the chunk)
@@ -515,12 +517,23 @@ class Scene:
 
 def _block(choice, rows, slots_per_row, threshold):
     """Rows per block (``Scene.row_block`` / ``build_block``): ``choice``, or with ``None``
-    ``ROW_BLOCK_SLOTS`` slots' worth (at least ``BLOCK_MIN_ROWS`` rows) once the rows hold
-    more than ``threshold`` slots; ``None`` for all ``rows`` at once."""
+    about ``ROW_BLOCK_SLOTS`` slots' worth (at least ``BLOCK_MIN_ROWS`` rows) once the rows hold
+    more than ``threshold`` slots, evened out over the blocks that takes; ``None`` for all
+    ``rows`` at once.
+
+    Evened: ``neighbours.map_row_blocks`` starts its last block at ``rows - block``, so rows
+    past a whole number of blocks are computed twice. Taylor-Green at nx = 100 (10000 rows,
+    57 slots) took five blocks of 2299 rows, 1495 of them twice, and ran at 1.22 M
+    particle-steps/s against 1.55 M in five blocks of 2000 (performance page, "Blocks of
+    rows"). Rounded up to a multiple of ``BLOCK_ALIGN`` rows: the cavity at nx = 100 ran
+    blocks of 1429 rows at 0.79 M and of 1432 or 1440 at 1.00 M."""
     b = choice
     if b is None:
-        b = max(BLOCK_MIN_ROWS, ROW_BLOCK_SLOTS // slots_per_row) \
-            if rows * slots_per_row > threshold else 0
+        if rows * slots_per_row <= threshold:
+            return None
+        target = max(BLOCK_MIN_ROWS, ROW_BLOCK_SLOTS // slots_per_row)
+        b = -(-rows // -(-rows // target))  # ceil(rows / number of blocks)
+        b = -(-b // BLOCK_ALIGN) * BLOCK_ALIGN
     return None if b == 0 or b >= rows else b
 
 
