@@ -1,7 +1,7 @@
 """What the gradient-timing examples share (imported by them; not a script).
 
-``cavity_objective``: the rollout they differentiate - the cavity at Re = 100, buffers
-sized for the rollout (``fit_capacity``), the centreline error against Ghia, ``checked``.
+``cavity_objective``: the rollout they differentiate - ``studies.gradient_cost``'s (the cavity
+at Re = 100, buffers sized for the rollout, the centreline error against Ghia, ``checked``).
 ``alternated_rounds``: timed calls of several compiled programs, alternated, since this
 machine's speed swings between minutes (compare programs of one round, one call).
 """
@@ -13,26 +13,15 @@ import jax
 
 def cavity_objective(nx: int, steps: int):
     """``(scene, state, params, objective)``; ``objective(checkpoint)`` is the scalar
-    function of ``Params`` (``checkpoint`` as ``simulate`` takes it, or ``"none"``)."""
-    import sph_jax  # here, so that a caller can set jax_enable_x64 first
-    from sph_jax.analysis.gradients import checked
-    from sph_jax.analysis.observables import centreline_error, ghia_reference
-    from sph_jax.cases import cavity
-    from sph_jax.engine.capacity import fit_capacity
+    function of ``Params`` (``checkpoint`` as ``simulate`` takes it, or ``"none"``): the
+    objective of ``sph-jax bench --gradients`` (``studies.gradient_cost``), in float64 when
+    the caller has switched x64 on."""
+    import sph_jax  # noqa: F401  (here, so that a caller can set jax_enable_x64 first)
+    from sph_jax.studies.gradient_cost import cavity_objective as study_objective
 
-    scene, state, params = cavity.setup(re=100.0, nx=nx)
-    scene = fit_capacity(scene, state, params, steps)
-    ref = ghia_reference(100)
-
-    def objective(checkpoint):
-        ck = False if checkpoint == "none" else checkpoint
-
-        def f(p):
-            s, _ = sph_jax.simulate(scene, state, p, steps, checkpoint=ck)
-            return checked(centreline_error(scene, s, p, ref), s)
-        return f
-
-    return scene, state, params, objective
+    dtype = "float64" if jax.config.jax_enable_x64 else "float32"
+    scene, state, params, objective = study_objective(nx, steps, dtype)
+    return scene, state, params, lambda ck: objective(False if ck == "none" else ck)
 
 
 def alternated_rounds(fns: dict, arg, rounds: int):

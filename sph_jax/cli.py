@@ -12,6 +12,7 @@ computed is kept and ``summary.json`` says it is partial).
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 
 __all__ = ["main"]
@@ -212,20 +213,36 @@ def _report(a) -> int:
 
 
 def _bench(a) -> int:
-    from .studies import bench, scaling
+    from .studies import bench, gradient_cost, scaling
 
     if a.nx is not None and min(a.nx) < 4:
         raise SystemExit(f"sph-jax bench: --nx must be >= 4, got --nx={min(a.nx)}")
+    if a.rounds is not None and a.rounds < 1:
+        raise SystemExit(f"sph-jax bench: --rounds must be >= 1, got --rounds={a.rounds}")
+    if a.scaling and a.gradients:
+        raise SystemExit("sph-jax bench: --scaling and --gradients are two runs: give one")
+    dtypes = tuple(a.dtype or (("float32",) if a.gradients else ("float32", "float64")))
+    if a.gradients:
+        if a.nx is not None and len(a.nx) > 1:
+            raise SystemExit(f"sph-jax bench: --gradients takes one --nx, got --nx={a.nx}")
+        if a.steps is not None and a.steps < 1:
+            raise SystemExit(f"sph-jax bench: --steps must be >= 1, got --steps={a.steps}")
+        for dtype in dtypes:
+            gradient_cost.gradient_cost(
+                pathlib.Path(a.out) / dtype if len(dtypes) > 1 else a.out,
+                nx=a.nx[0] if a.nx else 30, n_steps=a.steps or 2000, dtype=dtype,
+                checkpoints=tuple(a.checkpoints), rounds=a.rounds or 3, quick=a.quick)
+        print(f"wrote {a.out}/gradients.json" if len(dtypes) == 1 else
+              "wrote " + ", ".join(f"{a.out}/{d}/gradients.json" for d in dtypes))
+        return 0
     if a.scaling:
-        default = scaling.NXS if a.case == "cavity" else scaling.NXS_3D
-        if a.rounds < 1:
-            raise SystemExit(f"sph-jax bench: --rounds must be >= 1, got --rounds={a.rounds}")
-        scaling.scaling(a.out, nxs=tuple(a.nx or default), dtypes=tuple(a.dtype),
-                        quick=a.quick, case=a.case, rounds=a.rounds)
+        default = scaling.NXS_3D if a.case == "abc3d" else scaling.NXS
+        scaling.scaling(a.out, nxs=tuple(a.nx or default), dtypes=dtypes,
+                        quick=a.quick, case=a.case, rounds=a.rounds or 1)
         print(f"wrote {a.out}/" + ("scaling.json" if a.case == "cavity"
                                    else f"scaling_{a.case}.json"))
         return 0
-    bench.bench(a.out, nxs=tuple(a.nx or bench.NXS), dtypes=tuple(a.dtype), quick=a.quick,
+    bench.bench(a.out, nxs=tuple(a.nx or bench.NXS), dtypes=dtypes, quick=a.quick,
                 pysph=a.pysph, pysph_nx=a.pysph_nx)
     print(f"wrote {a.out}/bench.json and {a.out}/pareto.png")
     return 0
@@ -321,22 +338,34 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="bench_out")
     b.add_argument("--nx", type=int, nargs="+", default=None,
                    help="resolutions (default 20 30 40 50 60 80; with --scaling 50 100 200 400)")
-    b.add_argument("--dtype", nargs="+", default=["float32", "float64"],
-                   choices=["float32", "float64"])
+    b.add_argument("--dtype", nargs="+", default=None, choices=["float32", "float64"],
+                   help="default float32 and float64; with --gradients float32")
     b.add_argument("--quick", action="store_true",
-                   help="nx 12 and 16, float32, 3 L/U (CI); with --scaling nx 12 and 24, 20 steps")
+                   help="nx 12 and 16, float32, 3 L/U (CI); with --scaling nx 12 and 24, 20 "
+                        "steps; with --gradients nx 10, 40 steps, one round")
     b.add_argument("--pysph", default=None,
                    help="path of a pysph executable: time PySPH's cavity example beside ours")
     b.add_argument("--pysph-nx", type=int, default=50)
     b.add_argument("--scaling", action="store_true",
                    help="cost per particle-step, memory, set-up and compile time against N "
                         "(studies.scaling): scaling.json")
-    b.add_argument("--case", default="cavity", choices=["cavity", "abc3d"],
-                   help="with --scaling: the 2-D cavity, or the 3-D periodic ABC flow "
-                        "(default nx 32 46 67: 33k to 301k particles)")
-    b.add_argument("--rounds", type=int, default=1,
+    b.add_argument("--case", default="cavity", choices=["cavity", "taylor_green", "abc3d"],
+                   help="with --scaling: the 2-D cavity, the 2-D periodic Taylor-Green "
+                        "vortex, or the 3-D periodic ABC flow (default nx 32 46 67: 33k to "
+                        "301k particles)")
+    b.add_argument("--rounds", type=int, default=None,
                    help="with --scaling: every row this many times, the sizes in turn, each "
-                        "row's best kept (this machine's speed drifts between minutes)")
+                        "row's best kept (default 1; this machine's speed drifts between "
+                        "minutes); with --gradients: rounds of the forward run and its "
+                        "derivative in turn, the best ratio kept (default 3)")
+    b.add_argument("--gradients", action="store_true",
+                   help="reverse and forward mode's cost against the forward run, cavity "
+                        "nx = 30, 2000 steps (studies.gradient_cost): gradients.json")
+    b.add_argument("--steps", type=int, default=None,
+                   help="with --gradients: the rollout's steps (default 2000)")
+    b.add_argument("--checkpoints", nargs="+", default=["adjoint"],
+                   choices=["adjoint", "step", "nested"],
+                   help="with --gradients: the reverse passes timed (default adjoint)")
     r = sub.add_parser("report", help="the thesis's validation chapter: 9 Re x 2 schemes, "
                        "vortex tables, centreline figures, deviation tables (report.md)")
     r.add_argument("--out", default="report_out")

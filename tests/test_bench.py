@@ -96,14 +96,19 @@ def test_scaling_rounds_keep_each_rows_best_and_measure_flatness(tmp_path, monke
         scaling.scaling(tmp_path, rounds=0, log=lambda s: None)
 
 
-def test_scaling_row_of_the_3d_case(tmp_path):
-    """The 3-D periodic ABC box's row: nx^3 particles, its own file; an unknown case raises."""
+def test_scaling_rows_of_the_periodic_cases(tmp_path):
+    """The 3-D periodic ABC box's row (nx^3 particles) and the 2-D Taylor-Green vortex's (nx^2,
+    no walls), each in its own file; an unknown case raises."""
     from sph_jax.studies import scaling
 
     (row,) = scaling.scaling(tmp_path, nxs=(10,), dtypes=("float32",), n_steps=2,
                              case="abc3d", log=lambda s: None)
     assert row["dim"] == 3 and row["n_particles"] == 10**3 and row["case"] == "abc3d"
     assert (tmp_path / "scaling_abc3d.json").exists()
+    (row,) = scaling.scaling(tmp_path, nxs=(10,), dtypes=("float32",), n_steps=2,
+                             case="taylor_green", log=lambda s: None)
+    assert row["dim"] == 2 and row["n_particles"] == row["n_fluid"] == 10**2
+    assert json.loads((tmp_path / "scaling_taylor_green.json").read_text())[0]["nx"] == 10
     with pytest.raises(ValueError, match="case must be one of"):
         scaling.scaling(tmp_path, case="cube", log=lambda s: None)
 
@@ -117,3 +122,56 @@ def test_speed_example_times_a_run_that_did_not_fail(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     row = json.loads((tmp_path / "speed.json").read_text())[0]
     assert row["nx"] == 8 and row["steps"] == 1000 and row["steps_per_s"] > 0
+
+
+def test_gradient_cost_rows_compare_the_two_modes_and_check_their_input(tmp_path, monkeypatch):
+    """The gradient study's bookkeeping, with the child process replaced by fixed rows: one
+    row per reverse pass and one for forward mode, kept in gradients.json, and the two modes'
+    d error / d h compared in the log; bad input raises naming the argument."""
+    from sph_jax.studies import gradient_cost as gc
+
+    calls = []
+
+    def fake(nx, n_steps, dtype, mode, checkpoint, rounds):
+        calls.append((nx, n_steps, dtype, mode, checkpoint, rounds))
+        row = {"mode": mode, "checkpoint": None if mode == "forward" else checkpoint,
+               "n_particles": 5, "forward_s": 1.0, "derivative_s": 3.0, "ratio": 3.0,
+               "round_ratios": [3.5, 3.0], "compile_s": 2.0, "peak_rss_mb": 900.0,
+               "d_error_d_h": 2.0 if mode == "forward" else 2.002}
+        if mode == "forward":
+            row["per_parameter_ratio"] = 1.5
+        return row
+
+    monkeypatch.setattr(gc, "_child_row", fake)
+    lines = []
+    rows = gc.gradient_cost(tmp_path, nx=12, n_steps=30, checkpoints=("adjoint", "step"),
+                            rounds=2, log=lines.append)
+    assert calls == [(12, 30, "float32", "reverse", "adjoint", 2),
+                     (12, 30, "float32", "reverse", "step", 2),
+                     (12, 30, "float32", "forward", "none", 2)]
+    assert json.loads((tmp_path / "gradients.json").read_text()) == rows
+    assert "relative difference 1.0e-03" in lines[-1] and "(step)" in lines[-1]
+    gc.gradient_cost(tmp_path, quick=True, forward_mode=False, log=lambda s: None)
+    assert calls[-1] == (gc.QUICK["nx"], gc.QUICK["n_steps"], "float32", "reverse", "adjoint",
+                         gc.QUICK["rounds"])
+    for kw, match in (({"nx": 3}, "nx must be an int >= 4, got nx=3"),
+                      ({"n_steps": 0}, "n_steps must be an int >= 1"),
+                      ({"rounds": 0}, "rounds must be an int >= 1"),
+                      ({"checkpoints": ("none",)}, "checkpoints must be among"),
+                      ({"dtype": "float16"}, "dtype must be one of")):
+        with pytest.raises(ValueError, match=match):
+            gc.gradient_cost(tmp_path, log=lambda s: None, **kw)
+
+
+@pytest.mark.slow
+def test_gradient_cost_quick_run_reverse_and_forward_mode_agree(tmp_path):
+    """``sph-jax bench --gradients --quick`` for real (about a minute: four programs compile):
+    the adjoint's d error / d h equals forward mode's through the plain rollout, two
+    independent derivatives of the study's objective, and both cost more than the run."""
+    from sph_jax.studies import gradient_cost as gc
+
+    rev, fwd = gc.gradient_cost(tmp_path, quick=True, log=lambda s: None)
+    assert rev["mode"] == "reverse" and rev["checkpoint"] == "adjoint" and fwd["mode"] == "forward"
+    assert rev["finite"] and fwd["finite"]
+    assert rev["d_error_d_h"] == pytest.approx(fwd["d_error_d_h"], rel=1e-3)
+    assert rev["ratio"] > 1 and fwd["ratio"] > 1 and fwd["per_parameter_ratio"] > 0

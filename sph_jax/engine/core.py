@@ -180,7 +180,8 @@ class Scene:
         default: on 2 CPU cores memory order made no difference up to nx = 200 and
         the reordering cost 4-14 % (neighbours.py profile note).
       row_block: fluid rows per block of the force evaluation (``neighbours.map_row_blocks``):
-        ``None`` (default) blocks of ``ROW_BLOCK_SLOTS / neighbour_capacity`` rows once
+        ``None`` (default) blocks of about ``ROW_BLOCK_SLOTS / neighbour_capacity`` rows
+        (evened out over the blocks, a multiple of ``BLOCK_ALIGN``: ``_block``) once
         the fluid has more than ``ROW_BLOCK_THRESHOLD`` neighbour slots, ``0`` never, ``b``
         blocks of ``b`` rows. A block's stages run over its ``(b, K)`` pair fields alone,
         which stay in the cache where the whole ``(N_fluid, K)`` block does not (the cost

@@ -29,11 +29,11 @@ import argparse
 import json
 import pathlib
 import resource
-import subprocess
 import sys
 import time
 
 from ..jobs import cavity
+from ._child import child_row
 from .bench_pysph import pysph_bench
 
 __all__ = ["bench", "plot_pareto", "NXS", "QUICK"]
@@ -83,13 +83,10 @@ def bench(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), quick: bool = Fals
     for dtype in dtypes:
         for nx in nxs:
             run_dir = out / f"nx{nx}_{dtype}"
-            cmd = [sys.executable, "-m", "sph_jax.studies.bench", "--one", str(nx), dtype,
-                   str(run_dir), "none" if t_end is None else str(t_end),
-                   "none" if t_min is None else str(t_min)]
-            p = subprocess.run(cmd, capture_output=True, text=True)
-            if p.returncode != 0:
-                raise RuntimeError(f"bench: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
-            row = {"code": "sph_jax", **json.loads(p.stdout.strip().splitlines()[-1])}
+            args = (nx, dtype, run_dir, "none" if t_end is None else t_end,
+                    "none" if t_min is None else t_min)
+            row = {"code": "sph_jax", **child_row("sph_jax.studies.bench", args,
+                                                  f"bench: nx = {nx} {dtype}")}
             rows.append(row)
             log(f"nx = {nx:3d} {dtype}: {row['n_particles']} particles, compile "
                 f"{row['compile_s']:.1f} s, {row['steps_per_s']:.0f} steps/s "

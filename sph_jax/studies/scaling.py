@@ -5,9 +5,11 @@ Run by ``sph-jax bench --scaling`` (or ``python -m sph_jax.studies.scaling``).
 ``scaling(out_dir)`` sets up a case at each ``nx`` and dtype in a fresh process, so that
 each row has its own peak memory and compile time, and writes ``scaling.json``. The cases
 (``CASES``): ``"cavity"``, the 2-D cavity at Re = 100 with the modern scheme's defaults
-(nx^2 fluid particles and the walls); ``"abc3d"``, the 3-D periodic box of the ABC flow
-(``cases.periodic``, Re = 100, quintic kernel at h = dx: about 123 neighbours within its
-support, against the cavity's 29). Per row:
+(nx^2 fluid particles and the walls); ``"taylor_green"``, the 2-D periodic vortex at Re = 100
+(``cases.taylor_green``: nx^2 particles, no walls; its lattice perturbed by 0.3 dx and not
+relaxed, ``relax_steps=0``, so that set-up times the set-up alone); ``"abc3d"``, the 3-D
+periodic box of the ABC flow (``cases.periodic``, Re = 100, quintic kernel at h = dx: about
+123 neighbours within its support, against the cavity's 29). Per row:
 
 - ``setup_s``: the case's ``setup`` (lattice, walls, neighbour sizing by cell list,
   ``neighbours.cell_counts``, linear in N).
@@ -28,19 +30,20 @@ import argparse
 import json
 import pathlib
 import resource
-import subprocess
 import sys
 import time
+
+from ._child import child_row
 
 __all__ = ["scaling", "flatness", "with_room", "NXS", "NXS_3D", "QUICK", "CASES"]
 
 NXS = (50, 100, 200, 400)
 NXS_3D = (32, 46, 67)  # 33k, 97k and 301k particles
-CASES = ("cavity", "abc3d")
+CASES = ("cavity", "taylor_green", "abc3d")
 QUICK = {"nxs": (12, 24), "dtypes": ("float32",), "n_steps": 20}
 # neighbour_multiplier of the timed rollouts' list (see _one); the ABC flow strains its
 # lattice more in the timed steps
-NEIGHBOUR_ROOM = {"cavity": 1.3, "abc3d": 1.5}
+NEIGHBOUR_ROOM = {"cavity": 1.3, "taylor_green": 1.3, "abc3d": 1.5}
 
 
 def with_room(scene, state, case: str = "cavity"):
@@ -58,9 +61,11 @@ def with_room(scene, state, case: str = "cavity"):
 
 
 def _build(case: str, nx: int, dtype: str):
-    from ..cases import cavity, periodic
+    from ..cases import cavity, periodic, taylor_green
     from ..jobs.base import build_in
 
+    if case == "taylor_green":
+        return build_in(dtype, taylor_green.setup, re=100.0, nx=nx, relax_steps=0)
     if case == "abc3d":
         return build_in(dtype, periodic.setup, velocity=periodic.abc_flow, dim=3, nx=nx,
                         nu=0.01, pressure=periodic.abc_pressure)
@@ -111,7 +116,7 @@ def scaling(out_dir, *, nxs=NXS, dtypes=("float32", "float64"), n_steps: int = 1
             quick: bool = False, case: str = "cavity", rounds: int = 1,
             log=print) -> list[dict]:
     """Run every (nx, dtype) of ``case`` in a fresh process; write ``scaling.json`` (kept row
-    by row; ``scaling_abc3d.json`` for the 3-D case).
+    by row; ``scaling_<case>.json`` for the other cases).
 
     ``rounds`` > 1 runs the whole set of rows that many times, one size after the other in
     each round, and keeps for each (nx, dtype) the round with the most steps/s (every round's
@@ -163,12 +168,8 @@ def flatness(rows: list[dict]) -> dict:
 
 def _child_row(nx: int, dtype: str, n_steps: int, case: str) -> dict:
     """One row, measured in a fresh process (its own peak memory and compile time)."""
-    cmd = [sys.executable, "-m", "sph_jax.studies.scaling", "--one", str(nx), dtype,
-           str(n_steps), case]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        raise RuntimeError(f"scaling: nx = {nx} {dtype} failed:\n{p.stderr[-2000:]}")
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return child_row("sph_jax.studies.scaling", (nx, dtype, n_steps, case),
+                     f"scaling: nx = {nx} {dtype}")
 
 
 def main(argv=None):
