@@ -221,6 +221,12 @@ def _bench(a) -> int:
         raise SystemExit(f"sph-jax bench: --rounds must be >= 1, got --rounds={a.rounds}")
     if a.scaling and a.gradients:
         raise SystemExit("sph-jax bench: --scaling and --gradients are two runs: give one")
+    stray = [f"--{k}" for k, on in (("steps", a.steps is not None),
+                                    ("checkpoints", a.checkpoints != ["adjoint"])) if on]
+    if stray and not a.gradients:
+        raise SystemExit(f"sph-jax bench: {' and '.join(stray)} only with --gradients")
+    if a.case != "cavity" and not a.scaling:
+        raise SystemExit(f"sph-jax bench: --case {a.case} only with --scaling")
     dtypes = tuple(a.dtype or (("float32",) if a.gradients else ("float32", "float64")))
     if a.gradients:
         if a.nx is not None and len(a.nx) > 1:

@@ -175,3 +175,19 @@ def test_gradient_cost_quick_run_reverse_and_forward_mode_agree(tmp_path):
     assert rev["finite"] and fwd["finite"]
     assert rev["d_error_d_h"] == pytest.approx(fwd["d_error_d_h"], rel=1e-3)
     assert rev["ratio"] > 1 and fwd["ratio"] > 1 and fwd["per_parameter_ratio"] > 0
+
+
+def test_bench_command_line_refuses_options_of_another_run():
+    """An option of another study (``--steps`` of ``--gradients``, ``--case`` of ``--scaling``)
+    is refused, naming it, instead of being silently ignored."""
+    from sph_jax import cli
+
+    for argv, match in ((["--steps", "5"], "--steps only with --gradients"),
+                        (["--checkpoints", "step"], "--checkpoints only with --gradients"),
+                        (["--case", "abc3d"], "--case abc3d only with --scaling"),
+                        (["--gradients", "--scaling"], "two runs"),
+                        (["--gradients", "--nx", "10", "20"], "takes one --nx"),
+                        (["--gradients", "--steps", "0"], "--steps must be >= 1"),
+                        (["--rounds", "0"], "--rounds must be >= 1")):
+        with pytest.raises(SystemExit, match=match):
+            cli.main(["bench", *argv])
