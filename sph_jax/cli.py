@@ -242,8 +242,7 @@ def _bench(a) -> int:
               "wrote " + ", ".join(f"{a.out}/{d}/gradients.json" for d in dtypes))
         return 0
     if a.scaling:
-        default = scaling.NXS_3D if a.case == "abc3d" else scaling.NXS
-        scaling.scaling(a.out, nxs=tuple(a.nx or default), dtypes=dtypes,
+        scaling.scaling(a.out, nxs=tuple(a.nx or scaling.default_nxs(a.case)), dtypes=dtypes,
                         quick=a.quick, case=a.case, rounds=a.rounds or 1)
         print(f"wrote {a.out}/" + ("scaling.json" if a.case == "cavity"
                                    else f"scaling_{a.case}.json"))

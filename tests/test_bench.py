@@ -109,6 +109,9 @@ def test_scaling_rows_of_the_periodic_cases(tmp_path):
                              case="taylor_green", log=lambda s: None)
     assert row["dim"] == 2 and row["n_particles"] == row["n_fluid"] == 10**2
     assert json.loads((tmp_path / "scaling_taylor_green.json").read_text())[0]["nx"] == 10
+    # the default sizes, one rule for the CLI and ``python -m sph_jax.studies.scaling``
+    assert scaling.default_nxs("abc3d") == scaling.NXS_3D
+    assert scaling.default_nxs("taylor_green") == scaling.default_nxs("cavity") == scaling.NXS
     with pytest.raises(ValueError, match="case must be one of"):
         scaling.scaling(tmp_path, case="cube", log=lambda s: None)
 

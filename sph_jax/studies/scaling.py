@@ -35,7 +35,7 @@ import time
 
 from ._child import child_row
 
-__all__ = ["scaling", "flatness", "with_room", "NXS", "NXS_3D", "QUICK", "CASES"]
+__all__ = ["scaling", "flatness", "with_room", "default_nxs", "NXS", "NXS_3D", "QUICK", "CASES"]
 
 NXS = (50, 100, 200, 400)
 NXS_3D = (32, 46, 67)  # 33k, 97k and 301k particles
@@ -44,6 +44,12 @@ QUICK = {"nxs": (12, 24), "dtypes": ("float32",), "n_steps": 20}
 # neighbour_multiplier of the timed rollouts' list (see _one); the ABC flow strains its
 # lattice more in the timed steps
 NEIGHBOUR_ROOM = {"cavity": 1.3, "taylor_green": 1.3, "abc3d": 1.5}
+
+
+def default_nxs(case: str) -> tuple:
+    """The sizes a scaling run of ``case`` takes by default: ``NXS_3D`` for the 3-D box,
+    ``NXS`` for the 2-D cases."""
+    return NXS_3D if case == "abc3d" else NXS
 
 
 def with_room(scene, state, case: str = "cavity"):
@@ -181,7 +187,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="sph-jax bench --scaling",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="bench_out")
-    ap.add_argument("--nx", type=int, nargs="+", default=list(NXS))
+    ap.add_argument("--nx", type=int, nargs="+", default=None,
+                    help="sizes (default 50 100 200 400; 32 46 67 for abc3d)")
     ap.add_argument("--dtype", nargs="+", default=["float32", "float64"],
                     choices=["float32", "float64"])
     ap.add_argument("--steps", type=int, default=100, help="steps per timed call")
@@ -192,12 +199,12 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.steps < 1:
         ap.error(f"--steps must be >= 1, got --steps={a.steps}")
-    if min(a.nx) < 4:
+    if a.nx is not None and min(a.nx) < 4:
         ap.error(f"--nx must be >= 4, got --nx={min(a.nx)}")
     if a.rounds < 1:
         ap.error(f"--rounds must be >= 1, got --rounds={a.rounds}")
-    scaling(a.out, nxs=tuple(a.nx), dtypes=tuple(a.dtype), n_steps=a.steps, quick=a.quick,
-            case=a.case, rounds=a.rounds)
+    scaling(a.out, nxs=tuple(a.nx or default_nxs(a.case)), dtypes=tuple(a.dtype),
+            n_steps=a.steps, quick=a.quick, case=a.case, rounds=a.rounds)
     return 0
 
 
